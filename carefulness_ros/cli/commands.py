@@ -1,0 +1,13 @@
+"""Registers the commands that live in their own modules (each imports torch or rclpy only when run)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def add_parsers(sub: Any) -> None:
+    from carefulness_ros.cli import eval_cmd, graph_cmd, train_cmd
+
+    train_cmd.add_parser(sub)
+    eval_cmd.add_parsers(sub)
+    graph_cmd.add_parsers(sub)

@@ -1,0 +1,211 @@
+"""`carefulness evaluate`, `replay` and `record`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+
+def add_parsers(sub: Any) -> None:
+    p = sub.add_parser(
+        "evaluate", help="labels and the paper's metrics on bags (offline, or through the live graph)",
+        description="By default runs the stage code directly on the bags' frames (no DDS, deterministic, "
+        "parallel); --through-ros replays each bag through the live node graph. Ground truth comes from the "
+        "bag's MovementAnnotation topic or --annotations CSV files (start_s,end_s,movement,label).")
+    p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bags, or directories holding bags")
+    p.add_argument("--annotations", nargs="+", type=Path, default=None, metavar="CSV", help="one CSV per bag")
+    p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")
+    p.add_argument("--model", type=Path, default=None, help="model path prefix (default: the shipped model)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
+    p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write a Markdown report with figures")
+    p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
+    p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
+    p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback")
+    p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
+    p.set_defaults(func=run_evaluate)
+
+    p = sub.add_parser("replay", help="publish a bag's messages on their topics (like ros2 bag play)")
+    p.add_argument("bag", type=Path)
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
+    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    p.set_defaults(func=run_replay)
+
+    p = sub.add_parser("record", help="record the pipeline's topics into an MCAP bag (for Foxglove or re-evaluation)")
+    p.add_argument("out", type=Path)
+    p.add_argument("--topics", nargs="+", default=["carefulness/velocity", "carefulness/segments",
+                                                   "carefulness/labels", "ground_truth/movements"])
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.set_defaults(func=run_record)
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.core.flow import FlowConfig
+    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.eval.offline import BagOutcome, evaluate_offline
+    from carefulness_ros.eval.results import build_results, score_bag
+    from carefulness_ros.eval.table import format_table
+    from carefulness_ros.io.errors import BagError
+    from carefulness_ros.io.extract import find_bags
+
+    if args.workers < 1:
+        raise UserError("--workers must be at least 1")
+    if not args.rate > 0:
+        raise UserError("--rate must be positive")
+    bags = find_bags(args.bags)
+    if args.annotations and len(args.annotations) != len(bags):
+        raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
+    for a in args.annotations or []:
+        if not a.is_file():
+            raise UserError(f"--annotations {a}: no such file")
+    import torch
+
+    from carefulness_ros.ml.infer import CarefulnessClassifier
+
+    torch.set_num_threads(1)
+    classifier = CarefulnessClassifier(args.model)
+    interrupted = False
+    outcomes: list[BagOutcome] = []
+    try:
+        if args.through_ros:
+            from carefulness_ros.eval.throughros import evaluate_through_ros
+
+            for i, bag in enumerate(bags):
+                try:
+                    outcomes.append(evaluate_through_ros(bag, args.model, args.image_topic,
+                                                         args.annotations[i] if args.annotations else None,
+                                                         args.rate, flow_method=args.flow_method))
+                except BagError as err:
+                    outcomes.append(BagOutcome(bag, error=str(err), partial=True))
+        else:
+            config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
+            outcomes = evaluate_offline(bags, classifier, config, args.image_topic, args.annotations, args.workers)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("carefulness evaluate: interrupted; reporting what was computed so far", file=sys.stderr)
+    done = [o for o in outcomes if not o.error]
+    annotated = any(o.annotations for o in done)
+    per_bag = [score_bag(o.segments, o.annotations, o.origin_ns) for o in done]
+    results = build_results(per_bag, annotated)
+    results["model"] = {"name": classifier.name, "sha256": classifier.model.sha256}
+    results["mode"] = "through-ros" if args.through_ros else "offline"
+    results["bags"] = [{"path": str(o.path), "error": o.error or None, "read": o.summary or None,
+                        "partial": o.partial} for o in outcomes]
+    results["partial"] = interrupted or any(o.partial for o in outcomes) or len(outcomes) < len(bags)
+    for o in outcomes:
+        if o.error:
+            print(f"carefulness evaluate: {o.error}", file=sys.stderr)
+        elif o.partial:
+            print(f"carefulness evaluate: partly read: {o.summary}", file=sys.stderr)
+    print(format_table(results))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(_finite(results), indent=2) + "\n")
+        print(f"wrote {args.json}" + (" (partial)" if results["partial"] else ""))
+    if args.report:
+        from carefulness_ros.eval.report import write_report
+
+        print(f"wrote {write_report(results, done, args.report)}")
+    if interrupted:
+        return 130
+    return 1 if any(o.error for o in outcomes) or any(o.partial for o in outcomes) else 0
+
+
+def _spin_until(node: Any, executor: Any, done: Any, duration: float | None) -> None:
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        waited = 0.0
+        while not stop.wait(0.1):
+            waited += 0.1
+            if (done is not None and done()) or (duration is not None and waited >= duration):
+                break
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        executor.shutdown()
+        spinner.join(timeout=2)
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.ros.replay import BagPlayer
+
+    if not args.rate > 0:
+        raise UserError("--rate must be positive")
+    remap = {}
+    for item in args.remap:
+        if ":=" not in item:
+            raise UserError(f"--remap {item!r} must look like FROM:=TO")
+        src, dst = item.split(":=", 1)
+        remap[src] = dst
+    rclpy.init(args=["replay"])
+    try:
+        player = BagPlayer(args.bag, args.topics, args.rate, args.loop, args.clock, remap)
+    except Exception:
+        rclpy.try_shutdown()
+        raise
+    executor = SingleThreadedExecutor()
+    executor.add_node(player)
+    print(f"playing {args.bag} ({player.report.expected} messages on {player.report.topic}) at {args.rate}x"
+          + (" in a loop" if args.loop else ""), flush=True)
+    player.start()
+    try:
+        _spin_until(player, executor, player.finished.is_set, None)
+    finally:
+        player.close()
+        player.destroy_node()
+        rclpy.try_shutdown()
+    print(player.report.summary())
+    return 1 if player.report.error else 0
+
+
+def run_record(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from carefulness_ros.ros.replay import Recorder
+
+    rclpy.init(args=["record"])
+    try:
+        recorder = Recorder(args.out, args.topics)
+    except Exception:
+        rclpy.try_shutdown()
+        raise
+    executor = SingleThreadedExecutor()
+    executor.add_node(recorder)
+    print(f"recording {', '.join(args.topics)} into {args.out} (Ctrl-C to stop)", flush=True)
+    try:
+        _spin_until(recorder, executor, None, args.duration)
+    finally:
+        recorder.close()
+        recorder.destroy_node()
+        rclpy.try_shutdown()
+    print("recorded " + ", ".join(f"{k}: {v}" for k, v in recorder.counts.items()) if recorder.counts
+          else "recorded nothing (no requested topic was published)")
+    return 0

@@ -1,0 +1,188 @@
+"""`carefulness run`, `demo` and `echo`: the live node graph and what is printed from it."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from carefulness_ros.core.synth.scene import SCENARIOS
+
+
+def _graph_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", type=Path, default=None, metavar="FILE", help="ROS 2 YAML parameter file")
+    p.add_argument("--namespace", default="", help="namespace of all nodes and topics, e.g. /robot1")
+    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="extra topic remapping")
+    p.add_argument("--single-process", action="store_true", help="compose all nodes in one process")
+    p.add_argument("--model", type=Path, default=None, help="model path prefix (default: the shipped model)")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None, help="optical-flow method")
+
+
+def add_parsers(sub: Any) -> None:
+    p = sub.add_parser("run", help="start the node graph on a live camera topic",
+                       description="Start optical_flow, velocity, segmentation and classifier as separate "
+                       "processes (restarted if they die); labels appear on carefulness/labels.")
+    p.add_argument("--image-topic", default="camera/image_raw", help="camera topic (sensor_msgs/Image; its "
+                   "/compressed sibling is used too unless --image-transport says otherwise)")
+    p.add_argument("--image-transport", choices=("auto", "raw", "compressed"), default="auto",
+                   help="raw Image, CompressedImage (give the .../compressed topic), or both (default)")
+    p.add_argument("--source", choices=("none", "synthetic", "bag"), default="none",
+                   help="also start a camera_source node (default: none, use your camera)")
+    p.add_argument("--bag", type=Path, default=None, help="bag for --source bag")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    _graph_arguments(p)
+    p.set_defaults(func=run_live)
+
+    p = sub.add_parser("demo", help="the synthetic iCub-eye stream through the whole graph, labels vs truth",
+                       description="Starts camera_source (synthetic) and the pipeline as separate processes, "
+                       "prints every label beside the ground truth, then a summary.")
+    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+    p.add_argument("--scenario", choices=SCENARIOS, default="shelves")
+    p.add_argument("--seed", type=int, default=0)
+    _graph_arguments(p)
+    p.set_defaults(func=run_demo)
+
+    p = sub.add_parser("echo", help="print labels as they arrive (time, C/NC, probability, duration, latency)")
+    p.add_argument("--namespace", default="", help="namespace of the graph")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.set_defaults(func=run_echo)
+
+
+def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: list[tuple[str, str]],
+             node_params: dict[str, list[tuple[str, str]]]) -> Any:
+    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.ros.launcher import GraphOptions
+
+    remaps = list(extra_remaps)
+    for item in args.remap:
+        if ":=" not in item:
+            raise UserError(f"--remap {item!r} must look like FROM:=TO")
+        src, dst = item.split(":=", 1)
+        remaps.append((src, dst))
+    if args.params is not None and not args.params.is_file():
+        raise UserError(f"--params {args.params}: no such file")
+    if args.model is not None:
+        node_params.setdefault("classifier", []).append(("model", str(args.model)))
+    if args.flow_method:
+        node_params.setdefault("optical_flow", []).append(("flow.method", args.flow_method))
+    ns = args.namespace
+    if ns and not ns.startswith("/"):
+        ns = "/" + ns
+    return GraphOptions(nodes=nodes, namespace=ns, params_file=str(args.params) if args.params else None,
+                        remaps=remaps, node_params=node_params)
+
+
+def _default_isolation() -> None:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def run_live(args: argparse.Namespace) -> int:
+    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, run_graph, run_single_process
+
+    remaps: list[tuple[str, str]] = []
+    node_params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("image_transport", args.image_transport)]}
+    if args.image_topic != "camera/image_raw":
+        if args.image_transport == "compressed":
+            remaps.append(("camera/image_raw/compressed", args.image_topic))
+        else:
+            remaps += [("camera/image_raw", args.image_topic),
+                       ("camera/image_raw/compressed", args.image_topic.rstrip("/") + "/compressed")]
+    nodes = PIPELINE if args.source == "none" else ALL_NODES
+    if args.source == "bag":
+        if args.bag is None or not args.bag.exists():
+            raise UserError("--source bag needs --bag PATH to an existing bag")
+        node_params["camera_source"] = [("source", "bag"), ("bag", str(args.bag))]
+    elif args.source == "synthetic":
+        node_params["camera_source"] = [("source", "synthetic")]
+    options = _options(args, nodes, remaps, node_params)
+    if args.single_process:
+        return run_single_process(options)
+    print(f"starting {', '.join(nodes)} (Ctrl-C to stop); labels on {options.namespace or ''}/carefulness/labels",
+          flush=True)
+    return run_graph(options, args.duration)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from carefulness_ros.ros.echo import DemoMonitor
+    from carefulness_ros.ros.launcher import ALL_NODES, Launcher
+
+    _default_isolation()
+    node_params = {"camera_source": [("source", "synthetic"), ("scenario", args.scenario), ("seed", str(args.seed))]}
+    options = _options(args, ALL_NODES, [], node_params)
+    print(f"demo: synthetic {args.scenario} session through {len(ALL_NODES)} node processes "
+          f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
+          f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'].lower()} discovery)"
+          + (f", {args.duration:.0f} s" if args.duration else ", Ctrl-C to stop"), flush=True)
+    launcher = Launcher(options, log=lambda line: None if "INFO" not in line and "WARN" not in line
+                        and "ERROR" not in line else print(line, flush=True))
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(args=["demo", *(["--ros-args", "-r", f"__ns:={options.namespace}"] if options.namespace else [])],
+               context=context)
+    executor = SingleThreadedExecutor(context=context)
+    monitor = DemoMonitor(context=context)
+    executor.add_node(monitor)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        launcher.start()
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        while not stop.is_set() and not launcher.wait(0.1):
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+    finally:
+        launcher.stop()
+        summary = monitor.finish()
+        executor.shutdown()
+        spinner.join(timeout=2)
+        monitor.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for s, h in previous.items():
+            signal.signal(s, h)
+    if launcher.failed:
+        print(f"carefulness demo: {launcher.failed}", file=sys.stderr)
+        return 1
+    print("\nsummary")
+    for line in summary.lines():
+        print("  " + line)
+    return 0
+
+
+def run_echo(args: argparse.Namespace) -> int:
+    import threading
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from carefulness_ros.ros.echo import LabelEcho
+
+    argv = ["echo", *(["--ros-args", "-r", f"__ns:={args.namespace}"] if args.namespace else [])]
+    rclpy.init(args=argv)
+    node = LabelEcho(printer=lambda s: print(s, flush=True))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    if args.duration:
+        timer = threading.Timer(args.duration, lambda: rclpy.try_shutdown())
+        timer.daemon = True
+        timer.start()
+    try:
+        print("waiting for labels on carefulness/labels (Ctrl-C to stop)", flush=True)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

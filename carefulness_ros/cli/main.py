@@ -1,0 +1,150 @@
+"""`carefulness`: the project's one console script; subcommands parse arguments and call plain functions."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from carefulness_ros.core.synth.scene import SCENARIOS
+
+EXIT_USAGE = 2
+EXIT_FAILURE = 1
+
+
+class UserError(Exception):
+    """A problem the user can fix; printed as one line, exit status 1."""
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text} must be positive")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be at least 1")
+    return value
+
+
+def _existing_path(text: str) -> Path:
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text}: no such file or directory")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="carefulness",
+        description="Online recognition of human carefulness from a robot's camera (ROS 2 Jazzy).",
+        epilog="Run 'carefulness COMMAND --help' for the options of a command.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("synth", help="write a synthetic iCub-eye session bag (+ annotation CSV)",
+                       description="Render synthetic paper-protocol sessions of N new subjects into one rosbag2.")
+    p.add_argument("out", type=Path, help="bag directory to create")
+    p.add_argument("--scenario", choices=SCENARIOS, default="shelves")
+    p.add_argument("--subjects", type=_positive_int, default=1, help="number of subjects, one session each")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage on <topic>/compressed")
+    p.add_argument("--fps", type=_positive_float, default=30.0, help="camera rate [Hz] (default 30)")
+    p.set_defaults(func=_synth)
+
+    p = sub.add_parser("dataset", help="write the paper-like training and evaluation datasets",
+                       description="Training set (14 subjects, 2 Shelves sessions each) and evaluation groups "
+                       "G1 (5 subjects: Shelves, Simple Table) and G2 (6: Shelves, Advanced Table); one bag a session.")
+    p.add_argument("out", type=Path, help="directory to write into (created)")
+    p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all"), default="all")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fps", type=_positive_float, default=30.0)
+    p.add_argument("--compressed", action="store_true")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--workers", type=_positive_int, default=2)
+    p.set_defaults(func=_dataset)
+
+    p = sub.add_parser("import-video", help="turn a video file into a rosbag2 of 320x240 frames",
+                       description="Any video OpenCV reads (mp4, mkv, avi) becomes a bag with the video's timing.")
+    p.add_argument("video", type=Path)
+    p.add_argument("out", type=Path)
+    p.add_argument("--fps", type=_positive_float, default=None, help="override the video's timestamps")
+    p.add_argument("--annotations", type=_existing_path, default=None, help="CSV start_s,end_s,movement,label")
+    p.add_argument("--compressed", action="store_true")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.set_defaults(func=_import_video)
+
+    from carefulness_ros.cli import commands
+
+    commands.add_parsers(sub)
+    return parser
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from carefulness_ros.core.synth.session import scenario_sessions
+    from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+
+    specs = scenario_sessions(args.scenario, args.subjects, args.seed)
+    ann = write_sessions(specs, args.out, WriteOptions(fps=args.fps, compressed=args.compressed,
+                                                       storage=args.storage))
+    transports = sum(a.is_transport for a in ann)
+    print(f"wrote {args.out} ({args.scenario}, {args.subjects} subject(s), {transports} transports, "
+          f"{len(ann)} movements) and {args.out.name}.csv")
+    return 0
+
+
+def _dataset(args: argparse.Namespace) -> int:
+    from carefulness_ros.io.datasets import write_dataset
+
+    names = {"all": ["train", "g1", "g2"], "eval": ["g1", "g2"]}.get(args.which, [args.which])
+    for name in names:
+        bags = write_dataset(name, args.out / name, seed=args.seed, fps=args.fps, compressed=args.compressed,
+                             storage=args.storage, workers=args.workers)
+        print(f"{name}: {len(bags)} session bags in {args.out / name}")
+    return 0
+
+
+def _import_video(args: argparse.Namespace) -> int:
+    from carefulness_ros.io.video import import_video
+
+    frames, duration = import_video(args.video, args.out, fps=args.fps, annotations=args.annotations,
+                                    compressed=args.compressed, storage=args.storage)
+    print(f"wrote {args.out}: {frames} frames, {duration:.2f} s")
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    from carefulness_ros.core.errors import CoreError
+    from carefulness_ros.io.errors import IoError
+
+    known: tuple[type[BaseException], ...] = (UserError, CoreError, IoError)
+    try:
+        from carefulness_ros.ml.errors import ModelError
+        known = (*known, ModelError)
+    except ImportError:  # torch missing: commands that need it say so themselves
+        pass
+    try:
+        return func(args)
+    except known as err:
+        print(f"carefulness {args.command}: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print(f"carefulness {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def main() -> None:
+    sys.exit(run())

@@ -1,0 +1,159 @@
+"""Optical-flow stage: decimate frames to the feature rate by their stamps, then dense flow in px/s."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from carefulness_ros.core.config import field, validate
+
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class FlowConfig:
+    """Parameters of the optical-flow stage (defaults: the paper's 320x240 at 15 Hz, OpenCV's Farnebäck)."""
+
+    feature_rate_hz: float = field(15.0, "Rate of the feature series; frames are decimated to it by stamp [Hz]",
+                                   1.0, 60.0)
+    width: int = field(320, "Width every frame is resized to before flow [px]", 32, 1280)
+    height: int = field(240, "Height every frame is resized to before flow [px]", 24, 960)
+    method: str = field("farneback", "Dense optical-flow method", choices=("farneback", "dis"))
+    pyr_scale: float = field(0.5, "Farnebäck pyramid scale", 0.1, 0.9)
+    levels: int = field(3, "Farnebäck pyramid levels", 1, 8)
+    winsize: int = field(15, "Farnebäck averaging window [px]", 3, 63)
+    iterations: int = field(3, "Farnebäck iterations per pyramid level", 1, 20)
+    poly_n: int = field(5, "Farnebäck pixel neighbourhood for the polynomial expansion", 3, 9)
+    poly_sigma: float = field(1.2, "Farnebäck Gaussian sigma of the polynomial expansion", 0.5, 3.0)
+    dis_preset: str = field("fast", "DIS preset when method is dis", choices=("ultrafast", "fast", "medium"))
+    max_pair_gap_s: float = field(0.5, "Frames further apart than this are not differenced; the later one "
+                                  "starts a new pair (camera gap) [s]", 0.05, 10.0)
+    decimation_tolerance: float = field(0.25, "A frame is kept when it arrives no earlier than this fraction "
+                                        "of a period before the next 15 Hz tick (absorbs jitter)", 0.0, 0.5)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def period_ns(self) -> int:
+        return round(NS_PER_S / self.feature_rate_hz)
+
+
+@dataclass(frozen=True)
+class FlowSample:
+    """Dense flow between two kept frames, in px/s, stamped with the later frame."""
+
+    stamp_ns: int
+    dt_s: float
+    flow: np.ndarray  # (H, W, 2) float32, px/s; [..., 0] horizontal, [..., 1] vertical
+    previous_ns: int = 0  # stamp of the earlier frame of the pair
+
+
+@dataclass
+class FlowCounters:
+    """What the stage skipped, and why."""
+
+    frames: int = 0
+    decimated: int = 0
+    duplicate_stamps: int = 0
+    backwards_resets: int = 0
+    gaps: int = 0
+
+
+class Decimator:
+    """Keeps frames on a feature-rate grid by their stamps, so any camera rate gives the same series."""
+
+    def __init__(self, config: FlowConfig) -> None:
+        self._period = config.period_ns
+        self._tolerance = round(config.period_ns * config.decimation_tolerance)
+        self._next_tick: int | None = None
+
+    def accepts(self, stamp_ns: int) -> bool:
+        return self._next_tick is None or stamp_ns >= self._next_tick - self._tolerance
+
+    def take(self, stamp_ns: int) -> None:
+        """Record that the frame at `stamp_ns` was kept and advance the grid past it."""
+        tick = stamp_ns if self._next_tick is None else self._next_tick
+        tick += self._period
+        if tick <= stamp_ns - self._tolerance:  # after a gap the grid restarts at this frame
+            tick = stamp_ns + self._period
+        self._next_tick = tick
+
+    def reset(self) -> None:
+        self._next_tick = None
+
+
+def to_gray(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Any uint8 gray/BGR image to a `width` x `height` uint8 grayscale image."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    if image.dtype != np.uint8:
+        image = cv2.convertScaleAbs(image, alpha=255.0 / 65535.0) if image.dtype == np.uint16 else \
+            np.clip(image, 0, 255).astype(np.uint8)
+    if image.shape[1] != width or image.shape[0] != height:
+        shrinking = image.shape[1] > width
+        image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
+    return np.ascontiguousarray(image)
+
+
+class OpticalFlowStage:
+    """Frames in (any size, any rate), dense flow in px/s out at the feature rate."""
+
+    def __init__(self, config: FlowConfig | None = None) -> None:
+        self.config = config or FlowConfig()
+        self.counters = FlowCounters()
+        self._decimator = Decimator(self.config)
+        self._previous: np.ndarray | None = None
+        self._previous_stamp: int | None = None
+        self._dis = None
+        if self.config.method == "dis":
+            preset = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+                      "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}[self.config.dis_preset]
+            self._dis = cv2.DISOpticalFlow_create(preset)
+
+    def accepts(self, stamp_ns: int) -> bool:
+        """Whether a frame with this stamp would be used; lets callers skip decoding dropped frames."""
+        last = self._previous_stamp
+        if last is not None and stamp_ns <= last:
+            return True  # duplicates and backwards stamps are handled (counted) in update()
+        return self._decimator.accepts(stamp_ns)
+
+    def update(self, stamp_ns: int, image: np.ndarray) -> FlowSample | None:
+        """Feed one frame; returns the flow to the previous kept frame when this one is kept."""
+        self.counters.frames += 1
+        last = self._previous_stamp
+        if last is not None and stamp_ns == last:
+            self.counters.duplicate_stamps += 1
+            return None
+        if last is not None and stamp_ns < last:
+            self.counters.backwards_resets += 1
+            self.reset()
+        if not self._decimator.accepts(stamp_ns):
+            self.counters.decimated += 1
+            return None
+        self._decimator.take(stamp_ns)
+        gray = to_gray(image, self.config.width, self.config.height)
+        previous, self._previous, self._previous_stamp = self._previous, gray, stamp_ns
+        if previous is None or last is None:
+            return None
+        dt_s = (stamp_ns - last) / NS_PER_S
+        if dt_s > self.config.max_pair_gap_s:
+            self.counters.gaps += 1
+            return None
+        flow = self._flow(previous, gray)
+        flow *= np.float32(1.0 / dt_s)
+        return FlowSample(stamp_ns=stamp_ns, dt_s=dt_s, flow=flow, previous_ns=last)
+
+    def _flow(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+        c = self.config
+        if self._dis is not None:
+            return self._dis.calc(previous, current, None)
+        return cv2.calcOpticalFlowFarneback(previous, current, None, c.pyr_scale, c.levels, c.winsize,
+                                            c.iterations, c.poly_n, c.poly_sigma, 0)
+
+    def reset(self) -> None:
+        self._decimator.reset()
+        self._previous = None
+        self._previous_stamp = None

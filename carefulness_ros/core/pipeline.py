@@ -1,0 +1,52 @@
+"""The stages chained in one process: frames in, velocity samples and segments out (offline and in tests)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage
+from carefulness_ros.core.segmentation import Segment, SegmentationConfig, Segmenter
+from carefulness_ros.core.velocity import RegionConfig, VelocitySample, VelocityStage
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Configuration of all feature stages together."""
+
+    flow: FlowConfig = field(default_factory=FlowConfig)
+    region: RegionConfig = field(default_factory=RegionConfig)
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    velocity: VelocitySample | None
+    segment: Segment | None
+
+
+class FeaturePipeline:
+    """Flow → velocity → segmentation, exactly as the three live nodes run them."""
+
+    def __init__(self, config: PipelineConfig | None = None) -> None:
+        self.config = config or PipelineConfig()
+        self.flow = OpticalFlowStage(self.config.flow)
+        self.velocity = VelocityStage(self.config.region)
+        self.segmenter = Segmenter(self.config.segmentation)
+
+    def accepts(self, stamp_ns: int) -> bool:
+        return self.flow.accepts(stamp_ns)
+
+    def update(self, stamp_ns: int, image: np.ndarray) -> FrameResult | None:
+        """Feed one frame; returns the velocity sample (and a finished segment) when one is produced."""
+        flow = self.flow.update(stamp_ns, image)
+        if flow is None:
+            return None
+        sample = self.velocity.update(flow.stamp_ns, flow.flow, flow.dt_s)
+        return FrameResult(sample, self.segmenter.update(sample.stamp_ns, sample.speed))
+
+    def reset(self) -> None:
+        self.flow.reset()
+        self.velocity.reset()
+        self.segmenter.reset()

@@ -1,0 +1,294 @@
+"""The paper's protocol as synthetic sessions: trials of reach → grasp → transport → release → return.
+
+Per subject (paper Sec. 3): Shelves and Simple Table 32 transports (16 careful, 16 not careful), Advanced
+Table 16 (8 and 8); light (167 g) and heavy (667 g) glasses in both classes. Datasets: a training set of
+14 subjects (two Shelves sessions each, ~900 transports) and evaluation groups of other subjects,
+G1 (5: Shelves and Simple Table) and G2 (6: Shelves and Advanced Table), as in the paper's counts.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from carefulness_ros.core.synth.kinematics import (
+    SCENARIO_EFFECTS,
+    CarefulnessEffect,
+    MovementTiming,
+    SubjectProfile,
+    free_timing,
+    progress,
+    random_subject,
+    speed_profile,
+    transport_timing,
+)
+from carefulness_ros.core.synth.scene import (
+    SCENARIOS,
+    SHOULDER_Y,
+    SHOULDER_Z,
+    TABLE_Y,
+    Camera,
+    Layout,
+    Pose,
+    Renderer,
+    elbow_position,
+    make_layout,
+    random_camera,
+)
+
+GRIP = np.array([0.0, 0.05, 0.045])  # hand grip point relative to the glass base (towards the person)
+
+
+@dataclass(frozen=True)
+class Movement:
+    """One annotated movement of the hand."""
+
+    kind: str  # transport, reach, return
+    label: str  # C, NC, or "" without an object
+    start_s: float
+    end_s: float
+    controls: np.ndarray  # (4, 3) cubic Bézier control points of the hand path
+    timing: MovementTiming
+    heavy: bool = False
+
+    @property
+    def careful(self) -> bool:
+        return self.label == "C"
+
+    def hand_at(self, t_s: float) -> np.ndarray:
+        tau = (t_s - self.start_s) / (self.end_s - self.start_s)
+        return bezier(self.controls, float(progress(np.asarray(tau), self.timing.a, self.timing.b)))
+
+    def path_length(self) -> float:
+        pts = np.stack([bezier(self.controls, s) for s in np.linspace(0, 1, 33)])
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+    def speed_profile(self, rate_hz: float = 15.0) -> np.ndarray:
+        """Ground-truth hand speed [m/s] sampled at `rate_hz` over the movement."""
+        duration = self.end_s - self.start_s
+        tau = np.arange(0.0, duration, 1.0 / rate_hz) / duration
+        return speed_profile(tau, self.timing.a, self.timing.b) * self.path_length() / duration
+
+
+def bezier(c: np.ndarray, s: float) -> np.ndarray:
+    u = 1.0 - s
+    return u**3 * c[0] + 3 * u * u * s * c[1] + 3 * u * s * s * c[2] + s**3 * c[3]
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    """Everything needed to render a session, deterministically."""
+
+    scenario: str
+    subject: SubjectProfile
+    camera: Camera
+    seed: int
+    movements: tuple[Movement, ...]
+    glass_track: tuple[tuple[float, float, np.ndarray, bool, bool], ...]  # (t0, t1, base, full, in hand)
+    duration_s: float
+    side: int  # -1: the arm appears on the robot's left (a right-handed person), +1 on its right
+
+    @property
+    def transports(self) -> list[Movement]:
+        return [m for m in self.movements if m.kind == "transport"]
+
+
+def _trial_sequence(scenario: str, layout: Layout, rng: np.random.Generator) -> list[tuple[str, str, str, bool]]:
+    """(from, to, label, heavy) for every transport of one session."""
+    glasses = [("C", False), ("C", True), ("NC", False), ("NC", True)]
+    if layout.home is not None:
+        targets = [p for p in layout.places if p != layout.home]
+        n_pairs = 16  # 32 transports: each pair goes out and back
+        pairs = [(targets[i % len(targets)], glasses[i % 4]) for i in range(n_pairs)]
+        order = rng.permutation(n_pairs)
+        trials = []
+        for i in order:
+            place, (label, heavy) = pairs[int(i)]
+            trials += [(layout.home, place, label, heavy), (place, layout.home, label, heavy)]
+        return trials
+    # Advanced Table: 16 transports between containers (never within one), 8 C and 8 NC
+    places = list(layout.places)
+    classes = [glasses[i % 4] for i in range(16)]
+    classes = [classes[int(i)] for i in rng.permutation(16)]
+    trials, here = [], places[int(rng.integers(len(places)))]
+    for label, heavy in classes:
+        options = [p for p in places if p[0] != here[0]]
+        there = options[int(rng.integers(len(options)))]
+        trials.append((here, there, label, heavy))
+        here = there
+    return trials
+
+
+def _path(start: np.ndarray, end: np.ndarray, lift: float, bulge: np.ndarray) -> np.ndarray:
+    up = np.array([0.0, lift, 0.0])
+    return np.stack([start, start + up + bulge, end + up + bulge, end])
+
+
+def plan_session(scenario: str, subject: SubjectProfile, seed: int,
+                 effect: CarefulnessEffect | None = None) -> SessionPlan:
+    """Lay out the trials, paths and timings of one session of one subject."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; use one of {', '.join(SCENARIOS)}")
+    rng = np.random.default_rng(seed)
+    effect = effect or SCENARIO_EFFECTS[scenario]
+    layout = make_layout(scenario, rng)
+    camera = random_camera(rng)
+    side = 1 if subject.left_handed else -1
+    rest = np.array([side * 0.17, TABLE_Y + 0.03, 0.93])
+    amp = subject.amplitude_factor
+    t = float(rng.uniform(0.8, 1.5))
+    movements: list[Movement] = []
+    glass_track: list[tuple[float, float, np.ndarray, bool, bool]] = []
+
+    def pause(mean: float) -> float:
+        return float(np.clip(rng.normal(mean, 0.25 * mean), 0.3, 3 * mean))
+
+    for src, dst, label, heavy in _trial_sequence(scenario, layout, rng):
+        careful = label == "C"
+        p_src, p_dst = np.asarray(layout.places[src]), np.asarray(layout.places[dst])
+        grip_src, grip_dst = p_src + GRIP, p_dst + GRIP
+        trial_start = t
+        # reach (no object)
+        bulge = np.array([0.0, 0.0, 0.03]) + subject.curvature * np.array([1.0, 0.0, 0.0]) * 0.2
+        timing = free_timing(rng, float(np.linalg.norm(grip_src - rest)), subject)
+        movements.append(Movement("reach", "", t, t + timing.duration_s,
+                                  _path(rest, grip_src, 0.04 * amp, bulge), timing))
+        t += timing.duration_s + pause(subject.pause_s)
+        # transport
+        distance = float(np.linalg.norm(grip_dst - grip_src))
+        lateral = np.cross(grip_dst - grip_src, [0.0, 1.0, 0.0])
+        lateral /= max(float(np.linalg.norm(lateral)), 1e-6)
+        lift = (0.06 + 0.05 * rng.random()) * amp
+        bulge = lateral * distance * subject.curvature
+        if scenario == "advanced_table":  # up and around the columns, bowing towards the person
+            lift = (0.20 + 0.05 * rng.random()) * amp
+            bulge = bulge + np.array([0.0, 0.0, 0.12 + 0.05 * rng.random()])
+            distance *= 1.35
+        elif scenario == "shelves" and max(p_src[1], p_dst[1]) > TABLE_Y + 0.1:
+            lift += 0.06
+        timing = transport_timing(rng, distance, careful, heavy, subject, effect)
+        t0, t1 = t, t + timing.duration_s
+        movements.append(Movement("transport", label, t0, t1, _path(grip_src, grip_dst, lift, bulge), timing,
+                                  heavy))
+        glass_track.append((trial_start, t0, p_src, careful, False))
+        glass_track.append((t0, t1, p_src, careful, True))
+        t = t1 + pause(subject.pause_s)
+        # return
+        timing = free_timing(rng, float(np.linalg.norm(rest - grip_dst)), subject)
+        movements.append(Movement("return", "", t, t + timing.duration_s,
+                                  _path(grip_dst, rest, 0.05 * amp, np.array([0.0, 0.0, 0.02])), timing))
+        glass_track.append((t1, t + timing.duration_s + 0.01, p_dst, careful, False))
+        t += timing.duration_s + pause(subject.rest_s)
+    return SessionPlan(scenario, subject, camera, seed, tuple(movements), tuple(glass_track), t + 0.5, side)
+
+
+class SessionRenderer:
+    """Frames of a planned session at any camera rate."""
+
+    def __init__(self, plan: SessionPlan, jpeg_quality: int = 0) -> None:
+        self.plan = plan
+        rng = np.random.default_rng(plan.seed + 7919)
+        s = plan.subject
+        self._renderer = Renderer(plan.camera, make_layout(plan.scenario, np.random.default_rng(plan.seed)),
+                                  s.skin_bgr, s.sleeve_bgr, s.shirt_bgr, rng,
+                                  noise_sigma=float(rng.uniform(1.5, 3.5)), gain=float(rng.uniform(0.85, 1.15)),
+                                  tint=tuple(float(x) for x in rng.uniform(0.92, 1.08, 3)))  # type: ignore[arg-type]
+        self._jpeg_quality = jpeg_quality
+        self._tremor_phase = rng.uniform(0, 2 * math.pi, 3)
+        self._tremor_hz = rng.uniform(8.0, 12.0, 3)
+        shoulder_x = plan.side * s.shoulder_half_width_m
+        self._shoulder = np.array([shoulder_x, SHOULDER_Y, SHOULDER_Z])
+        self._rest = np.array([plan.side * 0.17, TABLE_Y + 0.03, 0.93])
+        self._other_hand = np.array([-plan.side * 0.22, TABLE_Y + 0.03, 0.92])
+        self._idx = 0
+
+    def hand_at(self, t_s: float) -> tuple[np.ndarray, Movement | None]:
+        moves = self.plan.movements
+        while self._idx + 1 < len(moves) and moves[self._idx + 1].start_s <= t_s:
+            self._idx += 1
+        while self._idx > 0 and moves[self._idx].start_s > t_s:
+            self._idx -= 1
+        m = moves[self._idx]
+        if t_s < m.start_s:
+            return self._rest.copy(), None
+        if t_s <= m.end_s:
+            return m.hand_at(t_s), m
+        return m.controls[-1].copy(), None
+
+    def pose_at(self, t_s: float) -> Pose:
+        hand, moving = self.hand_at(t_s)
+        tremor_m = self.plan.subject.tremor_mm * 1e-3 * (0.5 if moving is not None and moving.careful else 1.0)
+        hand = hand + tremor_m * np.sin(2 * math.pi * self._tremor_hz * t_s + self._tremor_phase)
+        lean = 0.12 * (hand - self._rest) * np.array([0.4, 0.2, 1.0])  # the trunk follows a far reach a little
+        shoulder = self._shoulder + lean
+        s = self.plan.subject
+        elbow = elbow_position(shoulder, hand, s.upper_arm_m, s.forearm_m, self.plan.side)
+        glass, full, in_hand = self._glass_at(t_s, hand)
+        return Pose(shoulder=shoulder, elbow=elbow, hand=hand, other_hand=self._other_hand + lean * 0.3,
+                    torso_shift=lean, glass=glass, glass_full=full, glass_in_hand=in_hand)
+
+    def _glass_at(self, t_s: float, hand: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        track = self.plan.glass_track
+        for t0, t1, base, full, in_hand in track:
+            if t0 <= t_s < t1:
+                return (hand - GRIP if in_hand else base), full, in_hand
+        last = track[-1] if t_s >= track[-1][1] else track[0]
+        return last[2], last[3], False
+
+    def frame(self, t_s: float) -> np.ndarray:
+        img = self._renderer.render(self.pose_at(t_s), self.plan.side)
+        if self._jpeg_quality:
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
+            img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return img
+
+    def frames(self, fps: float = 30.0) -> Iterator[tuple[float, np.ndarray]]:
+        n = int(self.plan.duration_s * fps)
+        for i in range(n):
+            t = i / fps
+            yield t, self.frame(t)
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """One session of one subject in one scenario, within a dataset."""
+
+    dataset: str
+    group: str
+    scenario: str
+    subject: SubjectProfile
+    seed: int
+
+
+def _subject(dataset_seed: int, group: str, index: int, left_handed_p: float) -> SubjectProfile:
+    key = [dataset_seed, sum(map(ord, group)), index]
+    return random_subject(np.random.default_rng(key), f"{group}-{index + 1:02d}", left_handed_p)
+
+
+def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
+    """The paper-like datasets: 'train' (14 subjects) or 'g1' / 'g2' (evaluation groups of new subjects)."""
+    specs: list[SessionSpec] = []
+    if name == "train":
+        for i in range(14):
+            subject = _subject(seed, "train", i, 0.07)
+            specs += [SessionSpec(name, "train", "shelves", subject, seed * 1000 + i * 10 + k) for k in range(2)]
+    elif name in ("g1", "g2"):
+        count, second = (5, "simple_table") if name == "g1" else (6, "advanced_table")
+        for i in range(count):
+            subject = _subject(seed, name, i, 0.1)
+            base = seed * 1000 + (500 if name == "g1" else 700) + i * 10
+            specs += [SessionSpec(name, name.upper(), "shelves", subject, base),
+                      SessionSpec(name, name.upper(), second, subject, base + 1)]
+    else:
+        raise ValueError(f"unknown dataset {name!r}; use train, g1 or g2")
+    return specs
+
+
+def scenario_sessions(scenario: str, subjects: int, seed: int) -> list[SessionSpec]:
+    """`subjects` new subjects performing one scenario (the synth command)."""
+    return [SessionSpec("custom", "S", scenario, _subject(seed, f"S{scenario}", i, 0.1), seed * 1000 + i)
+            for i in range(subjects)]

@@ -1,0 +1,110 @@
+"""Velocity stage: the moving region of a flow field and its tangential velocity V(t) (paper Eq. 1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from carefulness_ros.core.config import field, validate
+from carefulness_ros.core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class RegionConfig:
+    """How the moving region is cut out of the flow field (defaults measured; see README 'Moving region')."""
+
+    magnitude_threshold: float = field(
+        20.0, "A pixel starts to count as moving when its flow magnitude exceeds this [px/s]", 0.0, 10000.0)
+    release_threshold: float = field(
+        12.0, "While the previous sample had a moving region, pixels above this count [px/s] (hysteresis "
+        "that keeps slow decelerations; set equal to magnitude_threshold to disable)", 0.0, 10000.0)
+    opening_kernel: int = field(
+        5, "Side of the square morphological opening that removes noise speckles [px]; 0 disables", 0, 31)
+    min_component_area: int = field(
+        60, "Connected moving blobs smaller than this are dropped as noise [px]", 0, 76800)
+    min_area_fraction: float = field(
+        0.003, "Below this fraction of the image moving, the scene is at rest", 0.0, 1.0)
+    component_mode: str = field(
+        "signed", "How u, v are averaged over the region: signed (paper) or absolute (no cancellation "
+        "between parts moving in opposite directions)", choices=("signed", "absolute"))
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.release_threshold > self.magnitude_threshold:
+            raise ConfigError(f"release_threshold={self.release_threshold} must not exceed "
+                              f"magnitude_threshold={self.magnitude_threshold}.")
+
+
+@dataclass(frozen=True)
+class VelocitySample:
+    """One sample of the feature series."""
+
+    stamp_ns: int
+    u: float  # px/s
+    v: float  # px/s
+    speed: float  # V = sqrt(u^2 + v^2 + dt^2), px/s
+    dt_s: float
+    moving_fraction: float
+
+
+@dataclass
+class VelocityCounters:
+    samples: int = 0
+    non_finite_flows: int = 0
+
+
+def tangential_velocity(u: float, v: float, dt_s: float) -> float:
+    """The paper's Eq. 1."""
+    return math.sqrt(u * u + v * v + dt_s * dt_s)
+
+
+class VelocityStage:
+    """Flow field in, (u, v, V) of the moving region out."""
+
+    def __init__(self, config: RegionConfig | None = None) -> None:
+        self.config = config or RegionConfig()
+        self.counters = VelocityCounters()
+        k = self.config.opening_kernel
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)) if k > 1 else None
+        self._was_moving = False
+
+    def moving_region(self, flow: np.ndarray, threshold: float | None = None) -> np.ndarray:
+        """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
+        c = self.config
+        magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])
+        mask = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
+        if self._kernel is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+        if c.min_component_area > 1 and mask.any():
+            count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            small = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] < c.min_component_area) + 1
+            if small.size:
+                mask[np.isin(labels, small)] = 0
+        return mask
+
+    def update(self, stamp_ns: int, flow: np.ndarray, dt_s: float) -> VelocitySample:
+        """Feed one flow field (px/s) and the time between its frames."""
+        self.counters.samples += 1
+        if not np.isfinite(flow).all():
+            self.counters.non_finite_flows += 1
+            flow = np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)
+        c = self.config
+        mask = self.moving_region(flow, c.release_threshold if self._was_moving else c.magnitude_threshold)
+        area = int(cv2.countNonZero(mask))
+        fraction = area / mask.size
+        u = v = 0.0
+        self._was_moving = area > 0 and fraction >= c.min_area_fraction
+        if self._was_moving:
+            source = np.abs(flow) if c.component_mode == "absolute" else flow
+            u, v = (float(x) for x in cv2.mean(source, mask=mask)[:2])
+        else:
+            fraction = 0.0
+        return VelocitySample(stamp_ns=stamp_ns, u=u, v=v, speed=tangential_velocity(u, v, dt_s), dt_s=dt_s,
+                              moving_fraction=fraction)
+
+    def reset(self) -> None:
+        """Forget whether the previous sample was moving."""
+        self._was_moving = False

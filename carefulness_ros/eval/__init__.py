@@ -1,0 +1,1 @@
+"""Offline evaluation: the paper's results tables and figures from bags."""

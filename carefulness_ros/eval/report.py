@@ -1,0 +1,119 @@
+"""`--report DIR`: Markdown with PNG figures — confusion matrices, MD and AD/MD box plots, V(t) timelines."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from carefulness_ros.eval.offline import BagOutcome  # noqa: E402
+from carefulness_ros.eval.table import format_table  # noqa: E402
+
+
+def _confusion_png(group: dict[str, Any], title: str, path: Path) -> None:
+    c = group["classification"]["confusion"]
+    m = np.array([[c["C"]["C"], c["C"]["NC"]], [c["NC"]["C"], c["NC"]["NC"]]])
+    fig, ax = plt.subplots(figsize=(3.6, 3.2))
+    ax.imshow(m, cmap="Blues")
+    for i in range(2):
+        for j in range(2):
+            ax.text(j, i, str(m[i, j]), ha="center", va="center", color="white" if m[i, j] > m.max() / 2 else "black")
+    ax.set_xticks([0, 1], ["C", "NC"])
+    ax.set_yticks([0, 1], ["C", "NC"])
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("truth")
+    acc = group["classification"]["accuracy"]
+    ax.set_title(f"{title}\naccuracy {100 * acc:.1f}%" if acc is not None else title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _boxplots_png(outcomes: Sequence[BagOutcome], scored: dict[str, list[tuple[str, float, float]]],
+                  scenario: str, path: Path) -> None:
+    rows = scored.get(scenario, [])
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.0))
+    for ax, idx, name in ((axes[0], 1, "MD [s]"), (axes[1], 2, "AD/MD")):
+        data = [[r[idx] for r in rows if r[0] == lab] for lab in ("C", "NC")]
+        ax.boxplot(data, tick_labels=["C", "NC"], medianprops={"color": "red"})
+        ax.set_title(name, fontsize=9)
+    fig.suptitle(f"{scenario}: transports detected by segmentation", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _timeline_png(outcome: BagOutcome, path: Path, seconds: float = 90.0) -> None:
+    f = outcome.features
+    if f is None or not len(f.stamps):
+        return
+    t = (f.stamps - f.origin_ns) / 1e9
+    keep = t <= seconds
+    fig, ax = plt.subplots(figsize=(11, 3.2))
+    ax.plot(t[keep], f.speeds[keep], lw=0.8, color="black", label="V(t)")
+    for a in outcome.annotations:
+        s, e = (a.start_ns - f.origin_ns) / 1e9, (a.end_ns - f.origin_ns) / 1e9
+        if s > seconds:
+            break
+        color = {"C": "tab:green", "NC": "tab:orange"}.get(a.label, "lightgray")
+        ax.axvspan(s, e, ymin=0.0, ymax=0.08, color=color, alpha=0.9)
+    top = float(np.percentile(f.speeds[keep], 99)) * 1.1 if keep.any() else 1.0
+    for seg in outcome.segments:
+        s, e = (seg.start_ns - f.origin_ns) / 1e9, (seg.end_ns - f.origin_ns) / 1e9
+        if s > seconds:
+            break
+        ax.axvspan(s, e, ymin=0.1, color="tab:green" if seg.label == "C" else "tab:orange", alpha=0.18)
+        ax.text((s + e) / 2, top * 0.95, seg.label, ha="center", fontsize=7)
+    ax.axhline(5.25, color="red", lw=0.6, ls="--", label="τ")
+    ax.set_ylim(0, top)
+    ax.set_xlabel("time from first frame [s]")
+    ax.set_ylabel("V [px/s]")
+    ax.set_title(f"{Path(outcome.path).name}: shaded = segments with predicted label; bottom bar = truth "
+                 "(green C, orange NC, grey reach/return)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: Path,
+                 timelines: int = 3) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["# carefulness_ros evaluation report", "", "```", format_table(results), "```", ""]
+    if results.get("partial"):
+        lines += ["**Partial results:** some bags were damaged or the run was interrupted; see `bags` in the JSON.", ""]
+    if results.get("annotated"):
+        _confusion_png(results, "all scenarios", out / "confusion_all.png")
+        lines += ["## Confusion matrices (rows truth, columns prediction)", "", "![all](confusion_all.png)"]
+        scored: dict[str, list[tuple[str, float, float]]] = {}
+        for seg in results["segments"]:
+            if seg["matched"]:
+                s = next(o for o in outcomes if str(o.path) == seg["bag"])
+                match = next(x for x in s.segments if round((x.start_ns - s.origin_ns) / 1e9, 4) == seg["start_s"])
+                speeds = match.speeds
+                scored.setdefault(seg["scenario"], []).append(
+                    (seg["truth"], seg["end_s"] - seg["start_s"], float(np.argmax(speeds)) / len(speeds)))
+        for name, group in results.get("per_scenario", {}).items():
+            if group.get("transports", {}).get("detected"):
+                _confusion_png(group, name, out / f"confusion_{name}.png")
+                lines.append(f"![{name}](confusion_{name}.png)")
+        lines += ["", "## Movement duration (MD) and asymmetry (AD/MD) per class", ""]
+        for name in results.get("per_scenario", {}):
+            if scored.get(name):
+                _boxplots_png(outcomes, scored, name, out / f"kinematics_{name}.png")
+                k = results["per_scenario"][name]["kinematics"]
+                lines += [f"![{name}](kinematics_{name}.png)", "",
+                          f"{name}: MD p = {k['MD']['p_value']}, AD/MD p = {k['AD_MD']['p_value']} "
+                          f"({k['test']})", ""]
+    lines += ["## V(t) timelines", ""]
+    for i, o in enumerate([o for o in outcomes if o.features is not None][:timelines]):
+        _timeline_png(o, out / f"timeline_{i}.png")
+        lines += [f"![timeline {i}](timeline_{i}.png)", ""]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report

@@ -1,0 +1,156 @@
+"""Labelled segments + ground truth → the paper's numbers, overall and per scenario and subject.
+
+JSON schema (schema "carefulness_ros.evaluation/1"); every group (overall, per_scenario[name],
+per_subject[name]) has the same fields:
+  transports.total / .detected            annotated transports; those covered >= 50% by one segment
+  classifier_invocations                  segments classified
+  classification.accuracy/f1/precision/recall   NC is the positive class (as the paper), null if undefined
+  classification.confusion                {"C": {"C": n, "NC": n}, "NC": {"C": n, "NC": n}}, rows = truth
+  classification.per_class                {"C": {...}, "NC": {...}} precision/recall/f1 with that class positive
+  recognition_time_ms.median / .mad       median and median absolute deviation
+  other_movements.detected / .nc_fraction segments matching no transport, and the share labelled NC
+  kinematics.MD / .AD_MD                  per class medians, quartiles, n, and the rank-test p-value
+plus, at the top level: partial (bool), bags (per-bag read reports), segments (list of
+{bag, start_s, end_s, label, p_careful, matched, truth, subject, scenario, recognition_time_ms}).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
+
+SCHEMA = "carefulness_ros.evaluation/1"
+
+
+@dataclass(frozen=True)
+class LabelledSegment:
+    bag: str
+    start_ns: int
+    end_ns: int
+    label: str
+    p_careful: float
+    recognition_ms: float
+    speeds: np.ndarray
+
+
+@dataclass(frozen=True)
+class ScoredSegment:
+    segment: LabelledSegment
+    origin_ns: int
+    transport: Annotation | None
+    subject: str
+    scenario: str
+
+    @property
+    def md(self) -> float:
+        return (self.segment.end_ns - self.segment.start_ns) / 1e9
+
+    @property
+    def ad_md(self) -> float:
+        s = self.segment.speeds
+        return float(np.argmax(s)) / len(s) if len(s) else 0.0
+
+    def as_json(self) -> dict[str, object]:
+        return {"bag": self.segment.bag, "start_s": round((self.segment.start_ns - self.origin_ns) / 1e9, 4),
+                "end_s": round((self.segment.end_ns - self.origin_ns) / 1e9, 4), "label": self.segment.label,
+                "p_careful": round(self.segment.p_careful, 4), "matched": self.transport is not None,
+                "truth": self.transport.label if self.transport else None, "subject": self.subject,
+                "scenario": self.scenario, "recognition_time_ms": round(self.segment.recognition_ms, 3)}
+
+
+def score_bag(segments: Sequence[LabelledSegment], annotations: Sequence[Annotation], origin_ns: int
+              ) -> tuple[list[ScoredSegment], list[Annotation]]:
+    """Match a bag's segments to its transports; returns scored segments and the bag's transports."""
+    match = match_segments([(s.start_ns, s.end_ns) for s in segments], annotations)
+    scored = []
+    for i, seg in enumerate(segments):
+        ti = match.segment_to_transport[i]
+        near = annotations[ti] if ti is not None else _nearest(annotations, seg)
+        scored.append(ScoredSegment(seg, origin_ns, annotations[ti] if ti is not None else None,
+                                    near.subject if near else "", near.scenario if near else ""))
+    return scored, [a for a in annotations if a.is_transport]
+
+
+def _nearest(annotations: Sequence[Annotation], seg: LabelledSegment) -> Annotation | None:
+    if not annotations:
+        return None
+    mid = (seg.start_ns + seg.end_ns) // 2
+    return min(annotations, key=lambda a: abs((a.start_ns + a.end_ns) // 2 - mid))
+
+
+def _rank_p(a: Sequence[float], b: Sequence[float]) -> float | None:
+    if len(a) < 3 or len(b) < 3:
+        return None
+    from scipy.stats import mannwhitneyu
+    return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def _describe(values: Sequence[float]) -> dict[str, float | int | None]:
+    if not values:
+        return {"n": 0, "median": None, "q1": None, "q3": None}
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
+    return {"n": len(values), "median": round(float(med), 4), "q1": round(float(q1), 4), "q3": round(float(q3), 4)}
+
+
+def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
+              annotated: bool = True) -> dict[str, object]:
+    scored, transports = list(scored), list(transports)
+    matched = [s for s in scored if s.transport is not None]
+    others = [s for s in scored if s.transport is None]
+    med, mad = median_mad([s.segment.recognition_ms for s in scored])
+    out: dict[str, object] = {
+        "classifier_invocations": len(scored),
+        "recognition_time_ms": {"median": None if med is None else round(med, 3),
+                                "mad": None if mad is None else round(mad, 3)},
+        "labels": {"C": sum(s.segment.label == "C" for s in scored), "NC": sum(s.segment.label == "NC" for s in scored)},
+    }
+    if not annotated:
+        return out
+    confusion = Confusion.from_pairs([s.transport.label for s in matched if s.transport],
+                                     [s.segment.label for s in matched])
+    scores = confusion.scores("NC")
+    by_class = {lab: [s for s in matched if s.transport and s.transport.label == lab] for lab in ("C", "NC")}
+    md = {lab: [s.md for s in v] for lab, v in by_class.items()}
+    ad = {lab: [s.ad_md for s in v] for lab, v in by_class.items()}
+    out.update({
+        "transports": {"total": len(transports), "detected": len(matched)},
+        "classification": {**{k: None if v is None else round(v, 4) for k, v in scores.items()},
+                           "confusion": confusion.as_dict(),
+                           "per_class": {lab: {k: None if v is None else round(v, 4)
+                                               for k, v in confusion.scores(lab).items() if k != "accuracy"}
+                                         for lab in ("C", "NC")}},
+        "other_movements": {"detected": len(others),
+                            "nc_fraction": round(sum(s.segment.label == "NC" for s in others) / len(others), 4)
+                            if others else None},
+        "kinematics": {"MD": {"C": _describe(md["C"]), "NC": _describe(md["NC"]), "p_value": _rank_p(md["C"], md["NC"])},
+                       "AD_MD": {"C": _describe(ad["C"]), "NC": _describe(ad["NC"]),
+                                 "p_value": _rank_p(ad["C"], ad["NC"])},
+                       "test": "Mann-Whitney U (Wilcoxon rank-sum), two-sided"},
+    })
+    return out
+
+
+def build_results(per_bag: Sequence[tuple[list[ScoredSegment], list[Annotation]]], annotated: bool
+                  ) -> dict[str, object]:
+    scored = [s for segs, _ in per_bag for s in segs]
+    transports = [t for _, ts in per_bag for t in ts]
+    groups: dict[str, dict[str, tuple[list[ScoredSegment], list[Annotation]]]] = {
+        "per_scenario": defaultdict(lambda: ([], [])), "per_subject": defaultdict(lambda: ([], []))}
+    for s in scored:
+        groups["per_scenario"][s.scenario or "unknown"][0].append(s)
+        groups["per_subject"][s.subject or "unknown"][0].append(s)
+    for t in transports:
+        groups["per_scenario"][t.scenario or "unknown"][1].append(t)
+        groups["per_subject"][t.subject or "unknown"][1].append(t)
+    result: dict[str, object] = {"schema": SCHEMA, "annotated": annotated, **summarize(scored, transports, annotated)}
+    if annotated:
+        for key, table in groups.items():
+            result[key] = {name: summarize(segs, trs) for name, (segs, trs) in sorted(table.items())}
+    result["segments"] = [s.as_json() for s in scored]
+    return result

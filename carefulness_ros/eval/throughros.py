@@ -1,0 +1,119 @@
+"""`evaluate --through-ros`: replay a bag through the live multi-process graph and record its labels."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
+from rclpy.executors import SingleThreadedExecutor
+
+from carefulness_ros.eval.offline import BagOutcome
+from carefulness_ros.eval.results import LabelledSegment
+from carefulness_ros.io.annotations import read_csv
+from carefulness_ros.io.bags import COMPRESSED, choose_image_topic, open_reader, read_annotations
+from carefulness_ros.io.errors import BagError
+from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.io.typestore import typestore
+from carefulness_ros.ros import qos
+from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
+from carefulness_ros.ros.replay import BagPlayer
+
+GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments")
+READY_TIMEOUT_S = 30.0
+SETTLE_S = 3.0
+
+
+def _first_stamp(bag: Path, topic: str) -> int:
+    reader = open_reader(bag)
+    try:
+        connections = [c for c in reader.connections if c.topic == topic]
+        for c, _, raw in reader.messages(connections=connections):
+            return stamp_ns(reader.deserialize(raw, c.msgtype).header)
+    finally:
+        reader.close()
+    raise BagError(f"{bag}: the image topic {topic} has no messages")
+
+
+def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None, annotations: Path | None = None,
+                         rate: float = 1.0, log: Callable[[str], None] | None = None,
+                         flow_method: str | None = None) -> BagOutcome:
+    """Labels of the live graph on this bag; recognition time = label arrival - publication of the end frame."""
+    reader = open_reader(bag)
+    try:
+        image_topic, image_type = choose_image_topic(reader, bag, topic)
+        truth = read_annotations(reader)
+    finally:
+        reader.close()
+    first = _first_stamp(bag, image_topic)
+    compressed = image_type == COMPRESSED
+    target = "camera/image_raw/compressed" if compressed else "camera/image_raw"
+    params: dict[str, list[tuple[str, str]]] = {
+        "optical_flow": [("image_transport", "compressed" if compressed else "raw")]}
+    if model is not None:
+        params["classifier"] = [("model", str(model))]
+    if flow_method:
+        params["optical_flow"].append(("flow.method", flow_method))
+    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), restart=False,
+                        log=log or (lambda line: None))
+    store = typestore()
+    published: dict[int, float] = {}  # header stamp of each frame -> when it was published
+
+    def on_published(msgtype: str, raw: bytes, wall: float) -> None:
+        published[stamp_ns(store.deserialize_cdr(raw, msgtype).header)] = wall
+
+    labels: list[tuple[CarefulnessLabel, float]] = []
+    segments: dict[int, np.ndarray] = {}
+    context = rclpy.Context()
+    rclpy.init(args=["evaluate"], context=context)
+    executor = SingleThreadedExecutor(context=context)
+    player = BagPlayer(bag, topics=[image_topic], rate=rate, remap={image_topic: target},
+                       on_published=on_published, context=context)
+    label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels",
+                                           lambda m: labels.append((m, time.monotonic())), qos.LABELS)
+    player.create_subscription(MotionSegment, "carefulness/segments",
+                               lambda m: segments.__setitem__(stamp_ns(m.header), np.asarray(m.speed, np.float32)),
+                               qos.STAGE)
+    executor.add_node(player)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        launcher.start()
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        pub = player.publisher_for(image_topic)
+        while not (pub.get_subscription_count() >= 1 and label_sub.get_publisher_count() >= 1
+                   and all(player.count_publishers(t) >= 1 and player.count_subscribers(t) >= 1
+                           for t in GRAPH_TOPICS)):
+            if launcher.failed or time.monotonic() > deadline:
+                raise BagError(f"the node graph did not come up ({launcher.failed or 'timeout after 30 s'})")
+            time.sleep(0.05)
+        player.start()
+        player.finished.wait()
+        count, quiet_since = len(labels), time.monotonic()
+        while time.monotonic() - quiet_since < SETTLE_S:
+            time.sleep(0.1)
+            if len(labels) != count:
+                count, quiet_since = len(labels), time.monotonic()
+        report = player.report
+    finally:
+        launcher.stop()
+        executor.shutdown()
+        spinner.join(timeout=2)
+        player.close()
+        player.destroy_node()
+        rclpy.try_shutdown(context=context)
+    out = []
+    for msg, arrived in labels:
+        key = stamp_ns(msg.header)
+        ended = published.get(key)
+        out.append(LabelledSegment(str(bag), time_ns(msg.segment_start), time_ns(msg.segment_end),
+                                   "C" if msg.label == CarefulnessLabel.CAREFUL else "NC", float(msg.p_careful),
+                                   (arrived - ended) * 1e3 if ended is not None else float("nan"),
+                                   segments.get(key, np.zeros(1, np.float32))))
+    if annotations is not None:
+        truth = read_csv(annotations, first)
+    return BagOutcome(bag, out, truth, first, None, summary=report.summary(), partial=report.partial)

@@ -1,0 +1,1 @@
+"""Bags, images, annotations and videos: the boundary between files/messages and numpy arrays."""

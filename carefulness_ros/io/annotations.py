@@ -1,0 +1,56 @@
+"""Annotation CSV files: `start_s,end_s,movement,label`, seconds from the first camera frame."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterable
+from pathlib import Path
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.io.errors import AnnotationError
+
+HEADER = ("start_s", "end_s", "movement", "label")
+OPTIONAL = ("subject", "scenario")
+
+
+def write_csv(path: Path, annotations: Iterable[Annotation], origin_ns: int) -> None:
+    """Write annotations relative to `origin_ns` (the first camera frame); reach/return become 'other'."""
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(HEADER)
+        for a in annotations:
+            writer.writerow([f"{(a.start_ns - origin_ns) / 1e9:.4f}", f"{(a.end_ns - origin_ns) / 1e9:.4f}",
+                             "transport" if a.is_transport else "other", a.label if a.is_transport else ""])
+
+
+def read_csv(path: Path, origin_ns: int) -> list[Annotation]:
+    """Read an annotation CSV; raises AnnotationError naming the file, line and problem."""
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise AnnotationError(f"cannot read annotations {path}: {err.strerror}") from err
+    rows = list(csv.reader(text.splitlines()))
+    if not rows or tuple(c.strip() for c in rows[0][:4]) != HEADER:
+        raise AnnotationError(f"{path}: the first line must be the header {','.join(HEADER)}")
+    names = [c.strip() for c in rows[0]]
+    out: list[Annotation] = []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or not "".join(row).strip():
+            continue
+        record = dict(zip(names, (c.strip() for c in row), strict=False))
+        try:
+            start, end = float(record["start_s"]), float(record["end_s"])
+        except (KeyError, ValueError) as err:
+            raise AnnotationError(f"{path}:{lineno}: start_s and end_s must be numbers") from err
+        movement, label = record.get("movement", ""), record.get("label", "")
+        if movement not in ("transport", "other", "reach", "return"):
+            raise AnnotationError(f"{path}:{lineno}: movement {movement!r} must be transport or other")
+        if label not in ("C", "NC", ""):
+            raise AnnotationError(f"{path}:{lineno}: label {label!r} must be C, NC or empty")
+        if movement == "transport" and not label:
+            raise AnnotationError(f"{path}:{lineno}: a transport needs a label (C or NC)")
+        if not end > start:
+            raise AnnotationError(f"{path}:{lineno}: end_s {end} is not after start_s {start}")
+        out.append(Annotation(origin_ns + round(start * 1e9), origin_ns + round(end * 1e9), movement, label,
+                              record.get("subject", ""), record.get("scenario", "")))
+    return out

@@ -1,0 +1,201 @@
+"""Reading camera frames and annotations from rosbag2 files, and writing synthetic sessions, with rosbags."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.io.errors import BagError
+from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.io.typestore import msgtype, typestore
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+ANNOTATION = "carefulness_msgs/msg/MovementAnnotation"
+IMAGE_TYPES = (IMAGE, COMPRESSED)
+KIND_NAMES = ("transport", "reach", "return", "other")
+LABEL_NAMES = ("", "C", "NC")
+
+
+@dataclass
+class ReadReport:
+    """How much of a bag was read, and what went wrong, for one-line user messages."""
+
+    path: Path
+    topic: str = ""
+    expected: int = 0
+    read: int = 0
+    undecodable: int = 0
+    error: str = ""
+
+    @property
+    def partial(self) -> bool:
+        return bool(self.error) or self.undecodable > 0
+
+    def summary(self) -> str:
+        text = f"{self.path}: read {self.read} of {self.expected} messages on {self.topic}"
+        if self.undecodable:
+            text += f", {self.undecodable} could not be decoded"
+        if self.error:
+            text += f"; stopped: {self.error}"
+        return text
+
+
+def _describe(err: BaseException) -> str:
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return f"{type(err).__name__}: {text}"
+
+
+def open_reader(path: Path) -> AnyReader:
+    """Open a bag directory (or file) with the project's typestore; BagError with the reason otherwise."""
+    if not path.exists():
+        raise BagError(f"{path}: no such bag; give the bag directory written by rosbag2 or carefulness synth")
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        raise BagError(f"{path}: metadata.yaml is missing, so this is not a readable rosbag2 directory")
+    reader = AnyReader([path], default_typestore=typestore())
+    try:
+        reader.open()
+    except Exception as err:  # rosbags, sqlite (apsw), yaml and OS errors all mean the same to the user
+        raise BagError(f"{path}: cannot be opened as a bag ({_describe(err)})") from err
+    return reader
+
+
+def image_topics(reader: AnyReader) -> list[tuple[str, str]]:
+    return sorted((c.topic, c.msgtype) for c in reader.connections if c.msgtype in IMAGE_TYPES)
+
+
+def choose_image_topic(reader: AnyReader, path: Path, topic: str | None) -> tuple[str, str]:
+    """The topic to read frames from: the one given, or the only image topic of the bag."""
+    topics = image_topics(reader)
+    if topic is not None:
+        for name, kind in topics:
+            if name == topic:
+                return name, kind
+        known = ", ".join(t for t, _ in topics) or "none"
+        raise BagError(f"{path}: has no image topic {topic!r} (image topics: {known})")
+    if len(topics) != 1:
+        listing = ", ".join(t for t, _ in topics) or "none"
+        raise BagError(f"{path}: {len(topics)} image topics ({listing}); choose one with --image-topic")
+    return topics[0]
+
+
+@dataclass
+class Frame:
+    stamp_ns: int
+    msg: Any  # rosbags sensor_msgs Image or CompressedImage
+
+
+def iter_frames(reader: AnyReader, topic: str, report: ReadReport) -> Iterator[Frame]:
+    """Frames of `topic` in log order, stamped from their headers; damage is recorded in `report`."""
+    connections = [c for c in reader.connections if c.topic == topic]
+    report.topic = topic
+    report.expected = sum(c.msgcount for c in connections)
+    try:
+        for connection, _, raw in reader.messages(connections=connections):
+            try:
+                msg = reader.deserialize(raw, connection.msgtype)
+            except Exception:  # a damaged record: count it, keep reading
+                report.undecodable += 1
+                continue
+            report.read += 1
+            yield Frame(stamp_ns(msg.header), msg)
+    except Exception as err:  # damage past this point (truncation, sqlite corruption)
+        report.error = _describe(err)
+
+
+def read_annotations(reader: AnyReader) -> list[Annotation]:
+    """MovementAnnotation messages of the bag (any topic), in time order."""
+    connections = [c for c in reader.connections if c.msgtype == ANNOTATION]
+    out = []
+    for connection, _, raw in reader.messages(connections=connections):
+        m = reader.deserialize(raw, connection.msgtype)
+        out.append(Annotation(time_ns(m.start), time_ns(m.end),
+                              KIND_NAMES[m.kind] if m.kind < len(KIND_NAMES) else "other",
+                              LABEL_NAMES[m.label] if m.label < len(LABEL_NAMES) else "",
+                              m.subject_id, m.scenario))
+    return sorted(out, key=lambda a: a.start_ns)
+
+
+def _time(ns: int) -> Any:
+    return msgtype("builtin_interfaces/msg/Time")(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _header(ns: int, frame_id: str) -> Any:
+    return msgtype("std_msgs/msg/Header")(stamp=_time(ns), frame_id=frame_id)
+
+
+@dataclass
+class BagWriter:
+    """Writes camera frames, camera info and annotations of synthetic or imported sessions."""
+
+    path: Path
+    image_topic: str = "camera/image_raw"
+    compressed: bool = False
+    storage: str = "mcap"
+    frame_id: str = "camera_optical_frame"
+    jpeg_quality: int = 90
+    _writer: Writer | None = field(default=None, init=False)
+    _conns: dict[str, Any] = field(default_factory=dict, init=False)
+
+    def __enter__(self) -> BagWriter:
+        plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
+        if self.path.exists():
+            raise BagError(f"{self.path} already exists; remove it or choose another output")
+        self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+        self._writer.open()
+        store = typestore()
+        topic = f"{self.image_topic}/compressed" if self.compressed else self.image_topic
+        kind = COMPRESSED if self.compressed else IMAGE
+        self._conns["image"] = self._writer.add_connection(topic, kind, typestore=store)
+        info_topic = self.image_topic.rsplit("/", 1)[0] + "/camera_info"
+        self._conns["info"] = self._writer.add_connection(info_topic, CAMERA_INFO, typestore=store)
+        self._conns["gt"] = self._writer.add_connection("ground_truth/movements", ANNOTATION, typestore=store)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+    def _write(self, key: str, ns: int, msg: Any) -> None:
+        assert self._writer is not None
+        conn = self._conns[key]
+        self._writer.write(conn, ns, typestore().serialize_cdr(msg, conn.msgtype))
+
+    def write_frame(self, ns: int, bgr: np.ndarray) -> None:
+        import cv2
+
+        header = _header(ns, self.frame_id)
+        if self.compressed:
+            ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+            msg = msgtype(COMPRESSED)(header=header, format="jpeg", data=buf.reshape(-1))
+        else:
+            rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            h, w = rgb.shape[:2]
+            msg = msgtype(IMAGE)(header=header, height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
+                                 data=rgb.reshape(-1))
+        self._write("image", ns, msg)
+
+    def write_camera_info(self, ns: int, width: int, height: int, k: list[float]) -> None:
+        info = msgtype(CAMERA_INFO)
+        roi = msgtype("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0,
+                                                          do_rectify=False)
+        msg = info(header=_header(ns, self.frame_id), height=height, width=width, distortion_model="plumb_bob",
+                   d=np.zeros(5), k=np.asarray(k, float), r=np.eye(3).reshape(-1),
+                   p=np.array([k[0], 0, k[2], 0, 0, k[4], k[5], 0, 0, 0, 1, 0], float), binning_x=0,
+                   binning_y=0, roi=roi)
+        self._write("info", ns, msg)
+
+    def write_annotation(self, a: Annotation) -> None:
+        kind = KIND_NAMES.index(a.kind) if a.kind in KIND_NAMES else 3
+        msg = msgtype(ANNOTATION)(header=_header(a.end_ns, self.frame_id), start=_time(a.start_ns),
+                                  end=_time(a.end_ns), kind=kind, label=LABEL_NAMES.index(a.label),
+                                  subject_id=a.subject, scenario=a.scenario)
+        self._write("gt", a.end_ns, msg)

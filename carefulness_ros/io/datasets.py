@@ -1,0 +1,42 @@
+"""The paper-like datasets as directories of session bags, rendered in parallel."""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from tqdm import tqdm
+
+from carefulness_ros.core.synth.session import SessionSpec, dataset_sessions
+from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+
+
+def session_name(spec: SessionSpec, index: int) -> str:
+    return f"{spec.subject.subject_id}_{spec.scenario}_{index:02d}"
+
+
+def _write_one(job: tuple[SessionSpec, Path, WriteOptions]) -> Path:
+    spec, path, options = job
+    write_sessions([spec], path, options, progress=False)
+    return path
+
+
+def write_dataset(name: str, out: Path, seed: int = 0, fps: float = 30.0, compressed: bool = False,
+                  storage: str = "mcap", workers: int = 2) -> list[Path]:
+    """Write every session of dataset `name` as its own bag under `out`; existing bags are kept."""
+    out.mkdir(parents=True, exist_ok=True)
+    options = WriteOptions(fps=fps, compressed=compressed, storage=storage)
+    jobs, bags = [], []
+    for i, spec in enumerate(dataset_sessions(name, seed)):
+        path = out / session_name(spec, i)
+        bags.append(path)
+        if not (path / "metadata.yaml").exists():
+            if path.exists():  # an interrupted earlier run
+                import shutil
+                shutil.rmtree(path)
+            jobs.append((spec, path, options))
+    if jobs:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for _ in tqdm(pool.map(_write_one, jobs), total=len(jobs), unit="session", desc=f"dataset {name}"):
+                pass
+    return bags

@@ -1,0 +1,223 @@
+"""Run the feature stages over a bag's frames (exactly the live nodes' code), with a per-bag cache."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
+from carefulness_ros.core.segmentation import Segment
+from carefulness_ros.io.annotations import read_csv
+from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader, read_annotations
+from carefulness_ros.io.errors import BagError, ImageError
+from carefulness_ros.io.images import message_to_gray
+
+CACHE_VERSION = "3"
+KINDS = ("transport", "reach", "return", "other")
+LABELS = ("", "C", "NC")
+
+
+@dataclass
+class BagFeatures:
+    """Everything the offline stages produced for one bag."""
+
+    path: Path
+    origin_ns: int  # stamp of the first camera frame
+    stamps: np.ndarray  # int64, velocity samples
+    speeds: np.ndarray  # float32
+    segments: list[Segment]
+    processing_ms: list[float]  # per segment: stage time spent on the frame that ended it [ms]
+    annotations: list[Annotation]
+    report: ReadReport
+    frames: int = 0
+    bad_frames: int = 0
+    counters: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.stamps[-1] - self.origin_ns) / 1e9 if len(self.stamps) else 0.0
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("CAREFULNESS_CACHE", Path.home() / ".cache" / "carefulness_ros" / "features"))
+
+
+def _cache_key(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None) -> str:
+    h = hashlib.sha256(CACHE_VERSION.encode())
+    files = sorted(path.rglob("*")) if path.is_dir() else [path]
+    for f in files:
+        if f.is_file():
+            st = f.stat()
+            h.update(f"{f.relative_to(path) if path.is_dir() else f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+    h.update(repr(config).encode())
+    h.update(str(topic).encode())
+    if annotations is not None and annotations.is_file():
+        h.update(annotations.read_bytes())
+    return h.hexdigest()[:32]
+
+
+def extract(path: Path, config: PipelineConfig | None = None, topic: str | None = None,
+            annotations: Path | None = None, use_cache: bool = True,
+            on_frame: Callable[[], None] | None = None) -> BagFeatures:
+    """Flow → velocity → segmentation over the bag's image topic; reads what it can of damaged bags."""
+    config = config or PipelineConfig()
+    key = _cache_key(path, config, topic, annotations) if use_cache else ""
+    cached = cache_dir() / f"{key}.npz"
+    if use_cache and cached.is_file():
+        try:
+            return _load(cached, path)
+        except (OSError, ValueError, KeyError):
+            cached.unlink(missing_ok=True)
+    features = _extract(path, config, topic, annotations, on_frame)
+    if use_cache and not features.report.partial:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        _save(features, cached)
+    return features
+
+
+def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None,
+             on_frame: Callable[[], None] | None) -> BagFeatures:
+    cv2.setNumThreads(1)  # parallelism comes from one process per bag
+    reader = open_reader(path)
+    try:
+        name, _ = choose_image_topic(reader, path, topic)
+        gt = read_annotations(reader)
+        report = ReadReport(path)
+        pipeline = FeaturePipeline(config)
+        stamps: list[int] = []
+        speeds: list[float] = []
+        segments: list[Segment] = []
+        processing: list[float] = []
+        origin: int | None = None
+        frames = bad = 0
+        for frame in iter_frames(reader, name, report):
+            frames += 1
+            if on_frame is not None:
+                on_frame()
+            if origin is None:
+                origin = frame.stamp_ns
+            if not pipeline.accepts(frame.stamp_ns):
+                pipeline.flow.counters.frames += 1
+                pipeline.flow.counters.decimated += 1
+                continue
+            t0 = time.perf_counter()
+            try:
+                gray = message_to_gray(frame.msg)
+            except ImageError:
+                bad += 1
+                continue
+            result = pipeline.update(frame.stamp_ns, gray)
+            if result is None or result.velocity is None:
+                continue
+            stamps.append(result.velocity.stamp_ns)
+            speeds.append(result.velocity.speed)
+            if result.segment is not None:
+                segments.append(result.segment)
+                processing.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        reader.close()
+    if origin is None:
+        raise BagError(f"{path}: the image topic {name} has no readable frames"
+                       + (f" ({report.error})" if report.error else ""))
+    if annotations is not None:
+        gt = read_csv(annotations, origin)
+    counters = {**{f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()},
+                **{f"segmentation_{k}": v for k, v in dataclasses.asdict(pipeline.segmenter.counters).items()}}
+    return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), segments,
+                       processing, gt, report, frames, bad, counters)
+
+
+def _save(f: BagFeatures, target: Path) -> None:
+    lengths = np.array([len(s.speeds) for s in f.segments], np.int64)
+    meta = {"report": dataclasses.asdict(f.report) | {"path": str(f.report.path)}, "frames": f.frames,
+            "bad_frames": f.bad_frames, "counters": f.counters,
+            "annotations": [dataclasses.asdict(a) for a in f.annotations],
+            "segments": [[s.start_ns, s.end_ns, s.sequence, s.ended_by_ns, s.sample_period_s] for s in f.segments]}
+    tmp = target.with_suffix(".tmp.npz")
+    np.savez(tmp, origin=np.int64(f.origin_ns), stamps=f.stamps, speeds=f.speeds, lengths=lengths,
+             seg_speeds=np.concatenate([s.speeds for s in f.segments]) if f.segments else np.zeros(0, np.float32),
+             processing=np.asarray(f.processing_ms, float), meta=np.array(json.dumps(meta)))
+    tmp.replace(target)
+
+
+def _load(source: Path, path: Path) -> BagFeatures:
+    with np.load(source, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        offsets = np.concatenate([[0], np.cumsum(z["lengths"])])
+        seg_speeds = z["seg_speeds"]
+        segments = [Segment(int(s[0]), int(s[1]), seg_speeds[offsets[i]:offsets[i + 1]].copy(), float(s[4]),
+                            int(s[2]), int(s[3])) for i, s in enumerate(meta["segments"])]
+        report = ReadReport(**{**meta["report"], "path": path})
+        return BagFeatures(path, int(z["origin"]), z["stamps"].copy(), z["speeds"].copy(), segments,
+                           list(map(float, z["processing"])), [Annotation(**a) for a in meta["annotations"]],
+                           report, meta["frames"], meta["bad_frames"], meta["counters"])
+
+
+def find_bags(inputs: list[Path]) -> list[Path]:
+    """Bag directories given directly or found (by metadata.yaml) under the given directories."""
+    bags: list[Path] = []
+    for p in inputs:
+        if p.is_dir() and not (p / "metadata.yaml").exists():
+            found = sorted(m.parent for m in p.rglob("metadata.yaml"))
+            if not found:
+                raise BagError(f"{p}: contains no rosbag2 directory (no metadata.yaml below it)")
+            bags += found
+        else:
+            bags.append(p)
+    return bags
+
+
+@dataclass
+class ExtractOutcome:
+    path: Path
+    features: BagFeatures | None
+    error: str = ""
+
+
+def _extract_job(job: tuple[Path, PipelineConfig, str | None, Path | None, bool]) -> ExtractOutcome:
+    path, config, topic, annotations, use_cache = job
+    try:
+        return ExtractOutcome(path, extract(path, config, topic, annotations, use_cache))
+    except (BagError, ImageError) as err:
+        return ExtractOutcome(path, None, str(err))
+    except Exception as err:  # unexpected damage inside a worker must not kill the whole run
+        return ExtractOutcome(path, None, f"{path}: {type(err).__name__}: {err}")
+
+
+def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: str | None = None,
+                 annotations: list[Path] | None = None, workers: int = 2, use_cache: bool = True,
+                 progress: bool = True, desc: str = "extract") -> list[ExtractOutcome]:
+    """extract() over many bags in a process pool, results in input order."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    config = config or PipelineConfig()
+    if annotations and len(annotations) != len(bags):
+        raise BagError(f"{len(annotations)} annotation files for {len(bags)} bags; give one CSV per bag, in order")
+    jobs = [(b, config, topic, annotations[i] if annotations else None, use_cache) for i, b in enumerate(bags)]
+    bar = tqdm(total=len(jobs), unit="bag", desc=desc, disable=not progress, leave=False)
+    results: list[ExtractOutcome] = []
+    try:
+        if workers <= 1 or len(jobs) == 1:
+            for job in jobs:
+                results.append(_extract_job(job))
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+                for outcome in pool.map(_extract_job, jobs):
+                    results.append(outcome)
+                    bar.update()
+    finally:
+        bar.close()
+    return results

@@ -1,0 +1,114 @@
+"""Model files: weights in safetensors (no code can run on load) plus a JSON card, validated on load."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from carefulness_ros.ml.errors import ModelError
+from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
+
+FORMAT = "carefulness_ros.bilstm/1"
+MAX_MODEL_BYTES = 16 * 1024 * 1024  # the paper's network is ~40 kB; anything this big is not ours
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    module: CarefulnessBiLSTM
+    normalization: Normalization
+    name: str
+    sha256: str
+    card: dict[str, Any]
+
+    @property
+    def short_hash(self) -> str:
+        return self.sha256[:16]
+
+
+def paths_for(path: Path) -> tuple[Path, Path]:
+    """(weights, card) for a model given as NAME, NAME.safetensors or NAME.json."""
+    base = path.with_suffix("") if path.suffix in (".safetensors", ".json") else path
+    return base.with_name(base.name + ".safetensors"), base.with_name(base.name + ".json")
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def save_model(path: Path, module: CarefulnessBiLSTM, normalization: Normalization,
+               extra: dict[str, Any]) -> Path:
+    """Write NAME.safetensors and NAME.json; returns the card path."""
+    weights, card_path = paths_for(path)
+    weights.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous().cpu() for k, v in module.state_dict().items()}
+    save_file(tensors, str(weights), metadata={"format": FORMAT})
+    card = {
+        "format": FORMAT,
+        "name": weights.stem,
+        "labels": list(LABELS),
+        "config": module.config.to_dict(),
+        "normalization": {"mean": normalization.mean, "std": normalization.std},
+        "weights": weights.name,
+        "sha256": file_sha256(weights),
+        **extra,
+    }
+    card_path.write_text(json.dumps(card, indent=2, sort_keys=False) + "\n")
+    return card_path
+
+
+def _fail(path: Path, problem: str) -> ModelError:
+    return ModelError(f"model {path}: {problem}; retrain it with 'carefulness train' or use the shipped "
+                      "models/carefulness_bilstm")
+
+
+def load_model(path: Path) -> LoadedModel:
+    """Load and validate a model; ModelError with one sentence on any problem."""
+    weights, card_path = paths_for(path)
+    if not card_path.is_file() or not weights.is_file():
+        missing = card_path if not card_path.is_file() else weights
+        raise _fail(path, f"{missing.name} is missing")
+    if weights.stat().st_size > MAX_MODEL_BYTES or card_path.stat().st_size > MAX_MODEL_BYTES:
+        raise _fail(path, "file is implausibly large for this network")
+    try:
+        card = json.loads(card_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise _fail(path, f"{card_path.name} is not valid JSON ({err})") from err
+    if not isinstance(card, dict) or card.get("format") != FORMAT:
+        raise _fail(path, f"{card_path.name} is not a {FORMAT} model card")
+    if card.get("labels") != list(LABELS):
+        raise _fail(path, f"labels {card.get('labels')} are not {list(LABELS)}")
+    digest = file_sha256(weights)
+    if card.get("sha256") != digest:
+        raise _fail(path, "the weights do not match the sha256 in the card (damaged or swapped file)")
+    try:
+        config = ModelConfig(**card["config"])
+        mean, std = float(card["normalization"]["mean"]), float(card["normalization"]["std"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise _fail(path, f"the card's config or normalization is malformed ({err})") from err
+    if not (math.isfinite(mean) and math.isfinite(std) and std > 0):
+        raise _fail(path, "the card's normalization is not finite and positive")
+    try:
+        tensors = load_file(str(weights))
+    except (SafetensorError, OSError, ValueError) as err:
+        raise _fail(path, f"{weights.name} is not a readable safetensors file ({err})") from err
+    module = CarefulnessBiLSTM(config)
+    expected = module.state_dict()
+    if set(tensors) != set(expected):
+        raise _fail(path, "the weights do not belong to the network described by the card")
+    for key, tensor in tensors.items():
+        if tuple(tensor.shape) != tuple(expected[key].shape) or tensor.dtype != expected[key].dtype:
+            raise _fail(path, f"tensor {key} has shape {tuple(tensor.shape)}, the card's network needs "
+                        f"{tuple(expected[key].shape)}")
+        if not torch.isfinite(tensor).all():
+            raise _fail(path, f"tensor {key} holds non-finite values")
+    module.load_state_dict(tensors)
+    module.eval()
+    return LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card)

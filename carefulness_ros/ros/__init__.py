@@ -1,0 +1,1 @@
+"""rclpy nodes: one thin node per stage, plus the camera source, launcher, echo and demo."""

@@ -1,0 +1,62 @@
+"""classifier node: movements in, C/NC labels out on carefulness/labels."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
+from rclpy.node import Node
+
+from carefulness_ros.ros import qos
+from carefulness_ros.ros.convert import label_msg, msg_to_segment
+from carefulness_ros.ros.diagnostics import StageMonitor
+from carefulness_ros.ros.params import declare
+from carefulness_ros.ros.spin import StartupError, main_for
+
+MAX_SAMPLES = 15 * 600  # ten minutes at 15 Hz: longer "movements" are not ours to classify
+
+
+class ClassifierNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("classifier", **kwargs)
+        import torch
+
+        from carefulness_ros.ml.errors import ModelError
+        from carefulness_ros.ml.infer import DEFAULT_MODEL, CarefulnessClassifier
+
+        torch.set_num_threads(1)
+        path = declare(self, "model", str(DEFAULT_MODEL), "Model path prefix (NAME for NAME.safetensors + "
+                       "NAME.json); default: the shipped model")
+        try:
+            self._classifier = CarefulnessClassifier(Path(path))
+        except ModelError as err:
+            raise StartupError(str(err)) from err
+        self._invalid = 0
+        self._labels = 0
+        self._pub = self.create_publisher(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        self.create_subscription(MotionSegment, "carefulness/segments", self._on_segment, qos.STAGE)
+        self._monitor = StageMonitor(self, "classifier", lambda: {"labels": self._labels,
+                                                                  "invalid_segments": self._invalid})
+        self._classifier.predict_batch([[1.0] * 15])  # warm up so the first label is as fast as the rest
+        self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready")
+
+    def _on_segment(self, msg: MotionSegment) -> None:
+        t0 = time.perf_counter()
+        if not 0 < len(msg.speed) <= MAX_SAMPLES:
+            self._invalid += 1
+            self._monitor.warn("invalid", f"dropped a segment with {len(msg.speed)} samples")
+            return
+        segment = msg_to_segment(msg)
+        prediction = self._classifier.predict(segment.speeds)
+        self._pub.publish(label_msg(msg, prediction.careful, prediction.p_careful, self._classifier.name,
+                                    self._classifier.short_hash, segment.duration_s, segment.asymmetry))
+        self._labels += 1
+        self._monitor.processed(time.perf_counter() - t0)
+
+
+main = main_for(ClassifierNode)
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""Subscribers that print labels as they arrive (echo) and compare them with ground truth (demo)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from carefulness_msgs.msg import CarefulnessLabel, MovementAnnotation
+from rclpy.node import Node
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.evaluation import coverage
+from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.ros import qos
+
+KINDS = {MovementAnnotation.KIND_TRANSPORT: "transport", MovementAnnotation.KIND_REACH: "reach",
+         MovementAnnotation.KIND_RETURN: "return"}
+GT_LABELS = {MovementAnnotation.LABEL_CAREFUL: "C", MovementAnnotation.LABEL_NOT_CAREFUL: "NC"}
+
+
+@dataclass(frozen=True)
+class ReceivedLabel:
+    start_ns: int
+    end_ns: int
+    label: str
+    p_careful: float
+    duration_s: float
+    latency_ms: float
+    arrived_ns: int
+
+
+def to_received(msg: CarefulnessLabel, now_ns: int) -> ReceivedLabel:
+    return ReceivedLabel(time_ns(msg.segment_start), time_ns(msg.segment_end),
+                         "C" if msg.label == CarefulnessLabel.CAREFUL else "NC", float(msg.p_careful),
+                         float(msg.duration), (now_ns - stamp_ns(msg.header)) / 1e6, now_ns)
+
+
+def format_label(r: ReceivedLabel, origin_ns: int | None = None) -> str:
+    t = (r.end_ns - (origin_ns if origin_ns is not None else 0)) / 1e9
+    clock = f"t={t:8.2f} s" if origin_ns is not None else time.strftime("%H:%M:%S", time.localtime(r.end_ns / 1e9))
+    word = "CAREFUL    " if r.label == "C" else "NOT CAREFUL"
+    return f"{clock}  {word}  p(C)={r.p_careful:.2f}  duration {r.duration_s:4.2f} s  latency {r.latency_ms:6.1f} ms"
+
+
+class LabelEcho(Node):
+    """Prints every label on carefulness/labels (like `ros2 topic echo`, readable)."""
+
+    def __init__(self, printer: Callable[[str], None] = print, **kwargs: Any) -> None:
+        super().__init__("carefulness_echo", **kwargs)
+        self._printer = printer
+        self.received: list[ReceivedLabel] = []
+        self.create_subscription(CarefulnessLabel, "carefulness/labels", self._on_label, qos.LABELS)
+
+    def _on_label(self, msg: CarefulnessLabel) -> None:
+        r = to_received(msg, self.get_clock().now().nanoseconds)
+        self.received.append(r)
+        self._printer(format_label(r))
+
+
+@dataclass
+class DemoSummary:
+    transports: int = 0
+    other_movements: int = 0
+    labels: int = 0
+    detected: int = 0
+    correct: int = 0
+    other_labelled_nc: int = 0
+    other_labelled: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        acc = f"{self.correct / self.detected:.1%}" if self.detected else "n/a"
+        lat = np.asarray(self.latencies_ms)
+        latency = (f"median {np.median(lat):.1f} ms, p95 {np.percentile(lat, 95):.1f} ms" if lat.size else "n/a")
+        nc = f"{self.other_labelled_nc / self.other_labelled:.1%}" if self.other_labelled else "n/a"
+        return [f"transports shown: {self.transports}, detected and labelled: {self.detected}",
+                f"accuracy on detected transports: {acc} ({self.correct}/{self.detected})",
+                f"other movements labelled: {self.other_labelled}, labelled NC: {nc}",
+                f"labels: {self.labels}; recognition latency {latency}"]
+
+
+class DemoMonitor(Node):
+    """Labels beside ground truth, printed once the truth for a label is known (or after 3 s)."""
+
+    def __init__(self, printer: Callable[[str], None] = print, **kwargs: Any) -> None:
+        super().__init__("carefulness_demo", **kwargs)
+        self._printer = printer
+        self._pending: list[ReceivedLabel] = []
+        self.truth: list[Annotation] = []
+        self.summary = DemoSummary()
+        self._origin: int | None = None
+        self._used: set[int] = set()
+        self.create_subscription(CarefulnessLabel, "carefulness/labels", self._on_label, qos.LABELS)
+        self.create_subscription(MovementAnnotation, "ground_truth/movements", self._on_truth, qos.LABELS)
+        self.create_timer(0.1, self._flush)
+
+    def _on_label(self, msg: CarefulnessLabel) -> None:
+        r = to_received(msg, self.get_clock().now().nanoseconds)
+        if self._origin is None:
+            self._origin = r.start_ns
+        self._pending.append(r)
+        self.summary.labels += 1
+        self.summary.latencies_ms.append(r.latency_ms)
+
+    def _on_truth(self, msg: MovementAnnotation) -> None:
+        a = Annotation(time_ns(msg.start), time_ns(msg.end), KINDS.get(msg.kind, "other"),
+                       GT_LABELS.get(msg.label, ""), msg.subject_id, msg.scenario)
+        self.truth.append(a)
+        if a.is_transport:
+            self.summary.transports += 1
+        else:
+            self.summary.other_movements += 1
+
+    def _flush(self, force: bool = False) -> None:
+        now = self.get_clock().now().nanoseconds
+        latest_truth = max((a.end_ns for a in self.truth), default=0)
+        keep = []
+        for r in self._pending:
+            if force or latest_truth >= r.end_ns or now - r.arrived_ns > 3e9:
+                self._report(r)
+            else:
+                keep.append(r)
+        self._pending = keep
+
+    def _report(self, r: ReceivedLabel) -> None:
+        best, best_cov = None, 0.0
+        for i, a in enumerate(self.truth):
+            if a.is_transport and i not in self._used:
+                c = coverage(r.start_ns, r.end_ns, a)
+                if c > best_cov:
+                    best, best_cov = i, c
+        s = self.summary
+        if best is not None and best_cov >= 0.5:
+            self._used.add(best)
+            truth = self.truth[best].label
+            s.detected += 1
+            s.correct += truth == r.label
+            verdict = f"truth: transport {truth:<2} {'ok' if truth == r.label else 'WRONG'}"
+        else:
+            s.other_labelled += 1
+            s.other_labelled_nc += r.label == "NC"
+            verdict = "truth: reach/return (no object)"
+        self._printer(f"{format_label(r, self._origin)}   {verdict}")
+
+    def finish(self) -> DemoSummary:
+        self._flush(force=True)
+        return self.summary

@@ -1,0 +1,192 @@
+"""Starts the node graph as one process per node: prefixed logs, restart on death, clean shutdown.
+
+`ros2 launch` is not available from pip, so this is the project's launcher. User strings (topics,
+paths, namespaces) are passed as argv items, never through a shell.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+PIPELINE = ("optical_flow", "velocity", "segmentation", "classifier")
+ALL_NODES = ("camera_source", *PIPELINE)
+STARTUP_WINDOW_S = 3.0  # a node exiting with status 1 this soon after start cannot start at all
+STOP_TIMEOUT_S = 2.5
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    argv: list[str]
+    process: subprocess.Popen[bytes] | None = None
+    started: float = 0.0
+    restarts: int = 0
+    reader: threading.Thread | None = None
+
+
+@dataclass
+class GraphOptions:
+    nodes: Sequence[str] = PIPELINE
+    namespace: str = ""
+    params_file: str | None = None
+    remaps: Sequence[tuple[str, str]] = ()
+    node_params: dict[str, list[tuple[str, str]]] = field(default_factory=dict)  # node -> [(name, value)]
+    log_level: str | None = None
+
+
+def ros_args(options: GraphOptions, node: str) -> list[str]:
+    args = ["--ros-args"]
+    if options.namespace:
+        args += ["-r", f"__ns:={options.namespace}"]
+    if options.params_file:
+        args += ["--params-file", options.params_file]
+    for src, dst in options.remaps:
+        args += ["-r", f"{src}:={dst}"]
+    for name, value in options.node_params.get(node, []):
+        args += ["-p", f"{name}:={value}"]
+    if options.log_level:
+        args += ["--log-level", options.log_level]
+    return args
+
+
+class Launcher:
+    """Supervises the node processes; `stop()` ends them all (SIGINT, then SIGKILL after a timeout)."""
+
+    def __init__(self, options: GraphOptions, log: Callable[[str], None] | None = None,
+                 restart: bool = True, env: dict[str, str] | None = None) -> None:
+        self.options = options
+        self._log = log or (lambda line: print(line, flush=True))
+        self._restart = restart
+        self._env = {**os.environ, "PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0", **(env or {})}
+        self._stopping = threading.Event()
+        self._lock = threading.Lock()
+        self.failed: str | None = None
+        width = max(len(n) for n in options.nodes)
+        self._procs = [NodeProcess(n, [sys.executable, "-m", f"carefulness_ros.ros.{n}", *ros_args(options, n)])
+                       for n in options.nodes]
+        self._width = width
+
+    @property
+    def processes(self) -> list[NodeProcess]:
+        return self._procs
+
+    def start(self) -> None:
+        for p in self._procs:
+            self._spawn(p)
+        threading.Thread(target=self._supervise, name="launcher", daemon=True).start()
+
+    def _spawn(self, p: NodeProcess) -> None:
+        p.process = subprocess.Popen(p.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, env=self._env, start_new_session=True,
+                                     preexec_fn=_die_with_parent)  # noqa: PLW1509 - only prctl, async-signal-safe
+        p.started = time.monotonic()
+        p.reader = threading.Thread(target=self._pump, args=(p, p.process), daemon=True)
+        p.reader.start()
+
+    def _pump(self, p: NodeProcess, process: subprocess.Popen[bytes]) -> None:
+        assert process.stdout is not None
+        prefix = f"[{p.name:<{self._width}}] "
+        for raw in process.stdout:
+            line = raw.decode(errors="replace").rstrip()
+            if line:
+                self._log(prefix + line)
+
+    def _supervise(self) -> None:
+        while not self._stopping.wait(0.1):
+            for p in self._procs:
+                proc = p.process
+                if proc is None or proc.poll() is None:
+                    continue
+                code = proc.returncode
+                if self._stopping.is_set():
+                    return
+                if code == 1 and time.monotonic() - p.started < STARTUP_WINDOW_S:
+                    self.failed = f"{p.name} could not start (exit status 1; its message is above)"
+                    self._log(f"[launcher] {self.failed}; stopping the graph")
+                    self._stopping.set()
+                    threading.Thread(target=self.stop, daemon=True).start()
+                    return
+                if not self._restart:
+                    continue
+                p.restarts += 1
+                why = f"signal {-code}" if code < 0 else f"status {code}"
+                self._log(f"[launcher] {p.name} exited ({why}); restarting (restart {p.restarts})")
+                self._spawn(p)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until stop() (or a fatal start failure); True if stopped within `timeout`."""
+        return self._stopping.wait(timeout)
+
+    def stop(self) -> None:
+        with self._lock:
+            self._stopping.set()
+            live = [p.process for p in self._procs if p.process is not None and p.process.poll() is None]
+            for proc in live:
+                try:
+                    proc.send_signal(signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + STOP_TIMEOUT_S
+            for proc in live:
+                try:
+                    proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            for p in self._procs:
+                if p.reader is not None:
+                    p.reader.join(timeout=1.0)
+
+
+def run_single_process(options: GraphOptions) -> int:
+    """All nodes of `options.nodes` in this process, on one executor."""
+    from carefulness_ros.ros.spin import run_nodes
+
+    factories = []
+    for name in options.nodes:
+        module = __import__(f"carefulness_ros.ros.{name}", fromlist=["main"])
+        cls = next(v for k, v in vars(module).items() if k.endswith("Node") and isinstance(v, type)
+                   and v.__module__ == module.__name__)
+        factories.append(cls)
+    args = [sys.argv[0], *ros_args(options, "")]
+    for name in options.nodes:  # per-node parameters become node-scoped in one process
+        for pname, value in options.node_params.get(name, []):
+            args += ["-p", f"{name}:{pname}:={value}"]
+    return run_nodes(factories, args)
+
+
+def run_graph(options: GraphOptions, duration: float | None = None) -> int:
+    """Run the multi-process graph until Ctrl-C, SIGTERM or `duration` seconds; exit status 0 when clean."""
+    launcher = Launcher(options)
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        launcher.start()
+        deadline = None if duration is None else time.monotonic() + duration
+        while not stop.is_set() and not launcher.wait(0.1):
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+    finally:
+        launcher.stop()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return 1 if launcher.failed else 0

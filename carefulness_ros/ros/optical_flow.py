@@ -1,0 +1,130 @@
+"""optical_flow node: camera images in (raw or compressed), dense flow in px/s out at 15 Hz."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from carefulness_msgs.msg import FlowField
+from rclpy.node import Node
+from sensor_msgs.msg import CompressedImage, Image
+
+from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage
+from carefulness_ros.io.errors import ImageError
+from carefulness_ros.io.images import message_to_gray, stamp_ns
+from carefulness_ros.ros import qos
+from carefulness_ros.ros.convert import flow_to_msg
+from carefulness_ros.ros.diagnostics import StageMonitor
+from carefulness_ros.ros.params import StageParameters, declare
+from carefulness_ros.ros.spin import main_for
+
+
+def flow_to_bgr(flow: np.ndarray, full_scale: float = 200.0) -> np.ndarray:
+    """Colour-coded flow: hue is direction, brightness is speed (saturating at `full_scale` px/s)."""
+    mag, ang = cv2.cartToPolar(flow[..., 0], flow[..., 1], angleInDegrees=True)
+    hsv = np.empty((*flow.shape[:2], 3), np.uint8)
+    hsv[..., 0] = (ang / 2).astype(np.uint8)
+    hsv[..., 1] = 255
+    hsv[..., 2] = np.clip(mag * (255.0 / full_scale), 0, 255).astype(np.uint8)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+
+
+class OpticalFlowNode(Node):
+    """Newest frame wins: frames arriving while one is being processed replace it, and are counted."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("optical_flow", **kwargs)
+        transport = declare(self, "image_transport", "auto", "Camera input: raw (sensor_msgs/Image on "
+                            "camera/image_raw), compressed (CompressedImage on camera/image_raw/compressed) "
+                            "or auto (both)", choices=("auto", "raw", "compressed"))
+        self._frame_id = declare(self, "frame_id", "", "frame_id of the outputs (empty: the camera's)")
+        self._params = StageParameters(self, FlowConfig, "flow", on_change=self._rebuild)
+        self._stage = OpticalFlowStage(self._params.config)
+        self._counters = {"frames": 0, "dropped_superseded": 0, "invalid_images": 0}
+        self._pub = self.create_publisher(FlowField, "carefulness/flow", qos.STAGE)
+        self._debug = self.create_publisher(Image, "carefulness/debug/flow_image", qos.DEBUG)
+        if transport in ("auto", "raw"):
+            self.create_subscription(Image, "camera/image_raw", self._on_image, qos.CAMERA_IN)
+        if transport in ("auto", "compressed"):
+            self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, qos.CAMERA_IN)
+        self._monitor = StageMonitor(self, "optical flow", self._all_counters)
+        self._lock = threading.Condition()
+        self._slot: Any = None
+        self._running = True
+        self._worker = threading.Thread(target=self._work, name="optical_flow", daemon=True)
+        self._worker.start()
+
+    def _all_counters(self) -> dict[str, int]:
+        return {**self._counters, **{f"stage_{k}": v for k, v in dataclasses.asdict(self._stage.counters).items()}}
+
+    def _rebuild(self, config: FlowConfig) -> None:
+        with self._lock:
+            self._stage = OpticalFlowStage(config)
+
+    def _on_image(self, msg: Any) -> None:
+        self._counters["frames"] += 1
+        stamp = stamp_ns(msg.header)
+        if not self._stage.accepts(stamp):
+            self._stage.counters.frames += 1
+            self._stage.counters.decimated += 1
+            return
+        with self._lock:
+            if self._slot is not None:
+                self._counters["dropped_superseded"] += 1
+                self._monitor.warn("superseded", "optical flow cannot keep up: frames are being replaced by newer "
+                                   "ones (count in /diagnostics)")
+            self._slot = msg
+            self._lock.notify()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while self._slot is None and self._running:
+                    self._lock.wait(0.5)
+                if not self._running:
+                    return
+                msg, self._slot = self._slot, None
+                stage = self._stage
+            self._process(stage, msg)
+
+    def _process(self, stage: OpticalFlowStage, msg: Any) -> None:
+        t0 = time.perf_counter()
+        try:
+            gray = message_to_gray(msg)
+        except ImageError as err:
+            self._counters["invalid_images"] += 1
+            self._monitor.warn("invalid", f"dropped a camera image: {err}")
+            return
+        stamp = stamp_ns(msg.header)
+        sample = stage.update(stamp, gray)
+        if sample is None:
+            return
+        if not np.isfinite(sample.flow).all():
+            self._counters["invalid_images"] += 1
+            self._monitor.warn("nonfinite", "optical flow produced NaN/inf; the sample is passed on and cleaned "
+                               "by the velocity stage")
+        frame_id = self._frame_id or msg.header.frame_id
+        self._pub.publish(flow_to_msg(sample, frame_id))
+        if self._debug.get_subscription_count() > 0:
+            debug = flow_to_bgr(sample.flow)
+            out = Image(height=debug.shape[0], width=debug.shape[1], encoding="bgr8", step=debug.shape[1] * 3)
+            out.header = msg.header
+            out.data = debug.tobytes()
+            self._debug.publish(out)
+        self._monitor.processed(time.perf_counter() - t0)
+
+    def close(self) -> None:
+        with self._lock:
+            self._running = False
+            self._lock.notify()
+        self._worker.join(timeout=2.0)
+
+
+main = main_for(OpticalFlowNode)
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+"""The spin/shutdown boilerplate, written once: init, build nodes, spin, clean exit on Ctrl-C or SIGTERM."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from carefulness_ros.core.errors import CoreError
+
+
+class StartupError(Exception):
+    """A node cannot start (bad parameter, missing model); printed as one line, exit status 1."""
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:
+    """Create the nodes in one context and spin them on one executor until shutdown."""
+    rclpy.init(args=list(args) if args is not None else sys.argv)
+    nodes: list[Node] = []
+    executor = SingleThreadedExecutor()
+    try:
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (StartupError, CoreError, ValueError) as err:
+        print(f"carefulness: {err}", file=sys.stderr)
+        return 1
+    finally:
+        executor.shutdown()
+        for node in reversed(nodes):
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main_for(factory: Callable[[], Node]) -> Callable[[], None]:
+    """A console-script main() for one node class."""
+
+    def main() -> None:
+        sys.exit(run_nodes([factory]))
+
+    return main
