@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage on <topic>/compressed")
     p.add_argument("--fps", type=_positive_float, default=30.0, help="camera rate [Hz] (default 30)")
+    p.add_argument("--trials", type=_positive_int, default=None,
+                   help="only the first N trials of each session (default: the full protocol)")
     p.set_defaults(func=_synth)
 
     p = sub.add_parser("dataset", help="write the paper-like training and evaluation datasets",
@@ -94,7 +96,7 @@ def _synth(args: argparse.Namespace) -> int:
     from carefulness_ros.core.synth.session import scenario_sessions
     from carefulness_ros.io.synthetic import WriteOptions, write_sessions
 
-    specs = scenario_sessions(args.scenario, args.subjects, args.seed)
+    specs = scenario_sessions(args.scenario, args.subjects, args.seed, args.trials)
     ann = write_sessions(specs, args.out, WriteOptions(fps=args.fps, compressed=args.compressed,
                                                        storage=args.storage))
     transports = sum(a.is_transport for a in ann)

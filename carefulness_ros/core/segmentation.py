@@ -9,6 +9,8 @@ import numpy as np
 from carefulness_ros.core.config import field, validate
 from carefulness_ros.core.flow import NS_PER_S
 
+STAMP_TOLERANCE_S = 1e-3  # 15 samples of a 15 Hz camera are "1 s" even when stamps round down
+
 
 @dataclass(frozen=True)
 class SegmentationConfig:
@@ -142,7 +144,7 @@ class Segmenter:
         keep = len(segment.speeds) - (segment.below - 1)  # samples below tau held at the tail are not kept
         speeds = np.asarray(segment.speeds[:keep], dtype=np.float32)
         end_ns = segment.first_below_ns
-        if (end_ns - segment.start_ns) / NS_PER_S < self.config.min_duration_s:
+        if (end_ns - segment.start_ns) / NS_PER_S < self.config.min_duration_s - STAMP_TOLERANCE_S:
             self.counters.too_short += 1
             return None
         self._sequence += 1

@@ -7,7 +7,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import hashlib
+
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -54,12 +57,60 @@ def _describe(err: BaseException) -> str:
     return f"{type(err).__name__}: {text}"
 
 
+CHECKSUM_KEY = "carefulness_ros.sha256"  # in metadata custom_data: "file=size:hex;..."
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def seal(path: Path) -> None:
+    """Record the SHA-256 of each data file in metadata.yaml (rosbags writes MCAP without CRCs)."""
+    meta_path = path / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    info = meta["rosbag2_bagfile_information"]
+    sums = ";".join(f"{name}={(path / name).stat().st_size}:{_sha256(path / name)}"
+                    for name in info["relative_file_paths"])
+    info["custom_data"] = {**(info.get("custom_data") or {}), CHECKSUM_KEY: sums}
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+
+
+def verify(path: Path) -> None:
+    """BagError when a data file no longer matches the checksum recorded when the bag was written."""
+    try:
+        meta = yaml.safe_load((path / "metadata.yaml").read_text())
+        sums = (meta["rosbag2_bagfile_information"].get("custom_data") or {}).get(CHECKSUM_KEY)
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as err:
+        raise BagError(f"{path}: metadata.yaml is unreadable ({type(err).__name__})") from err
+    if not sums:
+        return  # bags from other tools carry no checksum
+    for item in str(sums).split(";"):
+        name, _, recorded = item.partition("=")
+        size_text, _, digest = recorded.partition(":")
+        data = path / name
+        if not data.is_file():
+            raise BagError(f"{path}: the data file {name} is missing")
+        size = data.stat().st_size
+        if size_text.isdigit() and size != int(size_text):
+            raise BagError(f"{path}: {name} is truncated or extended ({size} bytes; {size_text} when written)")
+        if _sha256(data) != digest:
+            raise BagError(f"{path}: {name} has changed since it was written (SHA-256 mismatch: bytes overwritten "
+                           "or appended); MCAP has no per-record checksums here to locate the damage, so the bag "
+                           "is not used")
+
+
 def open_reader(path: Path) -> AnyReader:
     """Open a bag directory (or file) with the project's typestore; BagError with the reason otherwise."""
     if not path.exists():
         raise BagError(f"{path}: no such bag; give the bag directory written by rosbag2 or carefulness synth")
     if path.is_dir() and not (path / "metadata.yaml").exists():
         raise BagError(f"{path}: metadata.yaml is missing, so this is not a readable rosbag2 directory")
+    if path.is_dir():
+        verify(path)
     reader = AnyReader([path], default_typestore=typestore())
     try:
         reader.open()
@@ -163,6 +214,7 @@ class BagWriter:
     def __exit__(self, *exc: object) -> None:
         if self._writer is not None:
             self._writer.close()
+            seal(self.path)
 
     def _write(self, key: str, ns: int, msg: Any) -> None:
         assert self._writer is not None

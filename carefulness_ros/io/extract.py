@@ -167,7 +167,8 @@ def find_bags(inputs: list[Path]) -> list[Path]:
     """Bag directories given directly or found (by metadata.yaml) under the given directories."""
     bags: list[Path] = []
     for p in inputs:
-        if p.is_dir() and not (p / "metadata.yaml").exists():
+        holds_data = p.is_dir() and (any(p.glob("*.mcap")) or any(p.glob("*.db3")))
+        if p.is_dir() and not (p / "metadata.yaml").exists() and not holds_data:
             found = sorted(m.parent for m in p.rglob("metadata.yaml"))
             if not found:
                 raise BagError(f"{p}: contains no rosbag2 directory (no metadata.yaml below it)")
@@ -206,7 +207,7 @@ def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: 
     if annotations and len(annotations) != len(bags):
         raise BagError(f"{len(annotations)} annotation files for {len(bags)} bags; give one CSV per bag, in order")
     jobs = [(b, config, topic, annotations[i] if annotations else None, use_cache) for i, b in enumerate(bags)]
-    bar = tqdm(total=len(jobs), unit="bag", desc=desc, disable=not progress, leave=False)
+    bar = tqdm(total=len(jobs), unit="bag", desc=desc, disable=None if progress else True, leave=False)
     results: list[ExtractOutcome] = []
     try:
         if workers <= 1 or len(jobs) == 1:

@@ -31,11 +31,11 @@ class WriteOptions:
 def write_sessions(specs: Sequence[SessionSpec], out: Path, options: WriteOptions = WriteOptions(),
                    progress: bool = True) -> list[Annotation]:
     """Render `specs` into the bag `out` and the CSV `out`.csv beside it; returns the annotations."""
-    plans = [plan_session(s.scenario, s.subject, s.seed) for s in specs]
+    plans = [plan_session(s.scenario, s.subject, s.seed, trials=s.trials) for s in specs]
     total = sum(int(p.duration_s * options.fps) for p in plans)
     annotations: list[Annotation] = []
     t0 = EPOCH_NS
-    bar = tqdm(total=total, unit="frame", desc=f"synth {out.name}", disable=not progress, leave=False)
+    bar = tqdm(total=total, unit="frame", desc=f"synth {out.name}", disable=None if progress else True, leave=False)
     with BagWriter(out, image_topic=options.image_topic, compressed=options.compressed,
                    storage=options.storage, jpeg_quality=options.jpeg_quality) as writer:
         for spec, plan in zip(specs, plans, strict=True):

@@ -133,7 +133,7 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     val_y = _targets(val_set)
     best_loss, best_state, best_epoch, waited = float("inf"), None, 0, 0
     result = TrainResult(module, norm)
-    bar = tqdm(range(1, config.epochs + 1), unit="epoch", desc="train", disable=not progress)
+    bar = tqdm(range(1, config.epochs + 1), unit="epoch", desc="train", disable=None if progress else True)
     for epoch in bar:
         module.train()
         order = rng.permutation(len(train_set))
@@ -147,7 +147,7 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
             loss = loss_fn(logits, y)
             loss.backward()
             optimizer.step()
-            total += float(loss) * len(batch)
+            total += loss.item() * len(batch)
             correct += int((logits.argmax(1) == y.argmax(1)).sum())
             seen += len(batch)
         schedule.step()

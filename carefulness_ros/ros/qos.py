@@ -16,7 +16,7 @@ CAMERA_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 # What the camera source publishes: the standard sensor-data profile.
 CAMERA_OUT = qos_profile_sensor_data
 # Pipeline topics between our nodes: reliable, a few samples of slack.
-STAGE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+STAGE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
 # Labels: reliable, keep last 50 (>= 10 as promised to subscribers).
 LABELS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,

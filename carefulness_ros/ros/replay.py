@@ -50,7 +50,7 @@ class BagPlayer(Node):
         if not self._connections:
             raise BagError(f"{path}: has no messages to play")
         remap = remap or {}
-        self._publishers: dict[str, Any] = {}
+        self._bag_publishers: dict[str, Any] = {}
         unknown = []
         for c in self._connections:
             try:
@@ -58,20 +58,20 @@ class BagPlayer(Node):
             except BagError:
                 unknown.append(f"{c.topic} ({c.msgtype})")
                 continue
-            self._publishers[c.topic] = self.create_publisher(cls, remap.get(c.topic, c.topic), qos_for(c.msgtype))
+            self._bag_publishers[c.topic] = self.create_publisher(cls, remap.get(c.topic, c.topic), qos_for(c.msgtype))
         if unknown:
             self.get_logger().warning(f"not playing topics of unknown types: {', '.join(unknown)}")
-        self._connections = [c for c in self._connections if c.topic in self._publishers]
-        self._clock = self.create_publisher(Clock, "/clock", 10) if clock else None
+        self._connections = [c for c in self._connections if c.topic in self._bag_publishers]
+        self._clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
         self._on_published = on_published
-        self.report = ReadReport(path, topic=", ".join(sorted(self._publishers)))
+        self.report = ReadReport(path, topic=", ".join(sorted(self._bag_publishers)))
         self.report.expected = sum(c.msgcount for c in self._connections)
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def publisher_for(self, topic: str) -> Any:
-        return self._publishers[topic]
+        return self._bag_publishers[topic]
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._play, name="bag_player", daemon=True)
@@ -100,10 +100,10 @@ class BagPlayer(Node):
             delay = due - time.monotonic()
             if delay > 0 and self._stop.wait(delay):
                 return
-            self._publishers[connection.topic].publish(bytes(raw))
+            self._bag_publishers[connection.topic].publish(bytes(raw))
             self.report.read += 1
-            if self._clock is not None:
-                self._clock.publish(Clock(clock=to_time(t_ns)))
+            if self._clock_pub is not None:
+                self._clock_pub.publish(Clock(clock=to_time(t_ns)))
             if self._on_published is not None:
                 self._on_published(connection.msgtype, raw, time.monotonic())
 

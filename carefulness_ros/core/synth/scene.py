@@ -24,6 +24,7 @@ TABLE_Z = (0.30, 1.05)
 TABLE_X = (-0.75, 0.75)
 SHOULDER_Y = 1.18
 SHOULDER_Z = 1.12
+NOISE_BANK = 16
 
 
 def _rotation(pitch: float, yaw: float, roll: float) -> np.ndarray:
@@ -195,7 +196,9 @@ class Renderer:
         self.gain = gain
         self.tint = np.asarray(tint, dtype=np.float32)
         self._rng = rng
-        self._noise = np.empty((HEIGHT, WIDTH, 3), np.int16)
+        # a bank of seeded noise frames, picked by frame time: deterministic, and cheap per frame
+        self._noise = np.round(rng.normal(0.0, noise_sigma, (NOISE_BANK, HEIGHT, WIDTH, 3))).astype(np.float32) \
+            if noise_sigma > 0 else None
         self._background = self._draw_background(rng)
         self._fixed = [b for b in layout.boxes if not b.occluder]
         self._occluders = [b for b in layout.boxes if b.occluder]
@@ -264,7 +267,7 @@ class Renderer:
                 img[max(0, v0 - k):max(0, v0), max(0, u0 - half):max(0, u0 + half)] = (60, 150, 185)
         cv2.rectangle(img, (u0 - half, v1), (u0 + half, v0), (230, 230, 235), 1, cv2.LINE_AA)
 
-    def render(self, pose: Pose, side: int) -> np.ndarray:
+    def render(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:
         """One BGR frame with lighting and camera noise."""
         img = self._background.copy()
         for box in self._fixed:
@@ -301,12 +304,11 @@ class Renderer:
         self._blob(img, pose.hand, 0.045, self.skin)
         for box in in_front:
             self._box(img, box)
-        return self._finish(img)
+        return self._finish(img, t_s)
 
-    def _finish(self, img: np.ndarray) -> np.ndarray:
+    def _finish(self, img: np.ndarray, t_s: float) -> np.ndarray:
         out = img.astype(np.float32)
         out *= self.gain * self.tint
-        if self.noise_sigma > 0:
-            cv2.randn(self._noise, 0, self.noise_sigma)
-            out += self._noise
+        if self._noise is not None:
+            out += self._noise[(round(t_s * 1000) * 2654435761) % NOISE_BANK]
         return np.clip(out, 0, 255).astype(np.uint8)

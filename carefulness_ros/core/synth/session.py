@@ -129,8 +129,8 @@ def _path(start: np.ndarray, end: np.ndarray, lift: float, bulge: np.ndarray) ->
 
 
 def plan_session(scenario: str, subject: SubjectProfile, seed: int,
-                 effect: CarefulnessEffect | None = None) -> SessionPlan:
-    """Lay out the trials, paths and timings of one session of one subject."""
+                 effect: CarefulnessEffect | None = None, trials: int | None = None) -> SessionPlan:
+    """Lay out the trials, paths and timings of one session (the first `trials` only, if given)."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; use one of {', '.join(SCENARIOS)}")
     rng = np.random.default_rng(seed)
@@ -147,7 +147,8 @@ def plan_session(scenario: str, subject: SubjectProfile, seed: int,
     def pause(mean: float) -> float:
         return float(np.clip(rng.normal(mean, 0.25 * mean), 0.3, 3 * mean))
 
-    for src, dst, label, heavy in _trial_sequence(scenario, layout, rng):
+    sequence = _trial_sequence(scenario, layout, rng)
+    for src, dst, label, heavy in sequence[:trials] if trials is not None else sequence:
         careful = label == "C"
         p_src, p_dst = np.asarray(layout.places[src]), np.asarray(layout.places[dst])
         grip_src, grip_dst = p_src + GRIP, p_dst + GRIP
@@ -240,7 +241,7 @@ class SessionRenderer:
         return last[2], last[3], False
 
     def frame(self, t_s: float) -> np.ndarray:
-        img = self._renderer.render(self.pose_at(t_s), self.plan.side)
+        img = self._renderer.render(self.pose_at(t_s), self.plan.side, t_s)
         if self._jpeg_quality:
             ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
             img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
@@ -262,6 +263,7 @@ class SessionSpec:
     scenario: str
     subject: SubjectProfile
     seed: int
+    trials: int | None = None  # None: the full protocol
 
 
 def _subject(dataset_seed: int, group: str, index: int, left_handed_p: float) -> SubjectProfile:
@@ -288,7 +290,7 @@ def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
     return specs
 
 
-def scenario_sessions(scenario: str, subjects: int, seed: int) -> list[SessionSpec]:
+def scenario_sessions(scenario: str, subjects: int, seed: int, trials: int | None = None) -> list[SessionSpec]:
     """`subjects` new subjects performing one scenario (the synth command)."""
-    return [SessionSpec("custom", "S", scenario, _subject(seed, f"S{scenario}", i, 0.1), seed * 1000 + i)
+    return [SessionSpec("custom", "S", scenario, _subject(seed, f"S{scenario}", i, 0.1), seed * 1000 + i, trials)
             for i in range(subjects)]

@@ -1,0 +1,96 @@
+"""Optical-flow stage: known-answer speeds, decimation by stamps, sizes and stamps."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from carefulness_ros.core.errors import ConfigError
+from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage
+from carefulness_ros.core.velocity import VelocityStage
+
+NS = 1_000_000_000
+
+
+def textured(width: int = 640, height: int = 480, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    noise = rng.random((height // 4, width // 4)).astype(np.float32)
+    return (cv2.resize(cv2.GaussianBlur(noise, (0, 0), 1.0), (width, height)) * 255).astype(np.uint8)
+
+
+def translated_stream(speed_px_s: float, fps: float, seconds: float, jitter_s: float = 0.0, seed: int = 0):
+    """Frames of a large texture moving right at `speed_px_s` (in 320x240 pixels), with their stamps."""
+    rng = np.random.default_rng(seed)
+    big = textured(1600, 480, seed)
+    scale = 2.0  # frames are 640x480, the stage works at 320x240
+    t = 0.0
+    while t < seconds:
+        stamp = t + (rng.uniform(-jitter_s, jitter_s) if jitter_s and t > 0 else 0.0)
+        shift = speed_px_s * stamp * scale
+        m = np.float32([[1, 0, -shift], [0, 1, 0]])
+        frame = cv2.warpAffine(big, m, (640, 480), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        yield round(stamp * NS), frame
+        t += 1.0 / fps
+
+
+@pytest.mark.parametrize(("fps", "jitter"), [(30.0, 0.0), (25.0, 0.0), (30.0, 0.004)])
+def test_translation_speed_is_measured_within_5_percent_at_15_hz(fps: float, jitter: float) -> None:
+    speed = 60.0
+    flow_stage, velocity = OpticalFlowStage(), VelocityStage()
+    speeds, stamps = [], []
+    for stamp, frame in translated_stream(speed, fps, 3.0, jitter):
+        sample = flow_stage.update(stamp, frame)
+        if sample is not None:
+            speeds.append(velocity.update(sample.stamp_ns, sample.flow, sample.dt_s).speed)
+            stamps.append(sample.stamp_ns)
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / NS)
+    assert rate == pytest.approx(15.0, rel=0.08)
+    assert np.median(speeds) == pytest.approx(speed, rel=0.05)
+
+
+def test_any_input_size_and_color_is_brought_to_320x240() -> None:
+    stage = OpticalFlowStage()
+    color = cv2.cvtColor(textured(1280, 720), cv2.COLOR_GRAY2BGR)
+    assert stage.update(0, color) is None
+    sample = stage.update(NS // 15, color)
+    assert sample is not None
+    assert sample.flow.shape == (240, 320, 2)
+    assert sample.dt_s == pytest.approx(1 / 15)
+
+
+def test_duplicate_backwards_and_gap_stamps_never_make_a_pair() -> None:
+    stage = OpticalFlowStage()
+    img = textured(320, 240)
+    assert stage.update(NS, img) is None
+    assert stage.update(NS, img) is None
+    assert stage.counters.duplicate_stamps == 1
+    assert stage.update(NS // 2, img) is None  # backwards: a new start
+    assert stage.counters.backwards_resets == 1
+    assert stage.update(NS // 2 + 5 * NS, img) is None  # a 5 s camera gap
+    assert stage.counters.gaps == 1
+    assert stage.update(NS // 2 + 5 * NS + NS // 15, img) is not None
+
+
+def test_frames_are_decimated_by_stamp_not_by_count() -> None:
+    stage = OpticalFlowStage()
+    img = textured(320, 240)
+    kept = sum(stage.update(round(i * NS / 60), img) is not None for i in range(120))  # 60 fps for 2 s
+    assert kept == pytest.approx(29, abs=1)
+
+
+def test_flow_configuration_is_validated() -> None:
+    with pytest.raises(ConfigError, match="winsize"):
+        FlowConfig(winsize=1)
+    with pytest.raises(ConfigError, match="method"):
+        FlowConfig(method="lucas")
+
+
+def test_dis_method_measures_the_same_speed() -> None:
+    flow_stage, velocity = OpticalFlowStage(FlowConfig(method="dis")), VelocityStage()
+    speeds = []
+    for stamp, frame in translated_stream(60.0, 30.0, 2.0):
+        sample = flow_stage.update(stamp, frame)
+        if sample is not None:
+            speeds.append(velocity.update(sample.stamp_ns, sample.flow, sample.dt_s).speed)
+    assert np.median(speeds) == pytest.approx(60.0, rel=0.1)

@@ -1,0 +1,96 @@
+"""Segmentation: exactly the known movements, the 1 s rule, gaps, backwards stamps, overflow, hold-off."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter, asymmetry
+
+NS = 1_000_000_000
+P = NS // 15
+
+
+def feed(segmenter: Segmenter, speeds, start_index: int = 0, period: int = P):
+    out = []
+    for i, v in enumerate(speeds):
+        s = segmenter.update((start_index + i) * period, float(v))
+        if s is not None:
+            out.append(s)
+    return out
+
+
+def series(*parts: tuple[int, float]) -> np.ndarray:
+    """Concatenate (samples, value) runs."""
+    return np.concatenate([np.full(n, v, np.float32) for n, v in parts])
+
+
+def test_known_movements_give_exactly_those_segments() -> None:
+    v = series((10, 0.1), (20, 30.0), (8, 0.1), (30, 12.0), (5, 0.1), (16, 50.0), (10, 0.1))
+    segments = feed(Segmenter(), v)
+    assert [(s.start_ns // P, s.end_ns // P) for s in segments] == [(10, 30), (38, 68), (73, 89)]
+    assert [len(s.speeds) for s in segments] == [20, 30, 16]
+    assert segments[1].duration_s == pytest.approx(2.0)
+    assert [s.sequence for s in segments] == [1, 2, 3]
+
+
+def test_movements_shorter_than_one_second_are_dropped_and_counted() -> None:
+    v = series((5, 0.0), (14, 20.0), (5, 0.0), (15, 20.0), (5, 0.0))
+    segmenter = Segmenter()
+    segments = feed(segmenter, v)
+    assert len(segments) == 1 and len(segments[0].speeds) == 15
+    assert segmenter.counters.too_short == 1
+
+
+def test_a_gap_aborts_an_open_movement_instead_of_bridging_it() -> None:
+    segmenter = Segmenter()
+    feed(segmenter, series((5, 0.0), (10, 20.0)))
+    # the stream resumes 2 s later, still moving, then stops: the interrupted movement is not merged
+    out = feed(segmenter, series((20, 20.0), (3, 0.0)), start_index=15 + 30)
+    assert segmenter.counters.gap_aborted == 1
+    assert out == []  # after a gap the stage waits for rest before a new movement can start
+    out = feed(segmenter, series((20, 20.0), (3, 0.0)), start_index=15 + 30 + 23)
+    assert len(out) == 1 and len(out[0].speeds) == 20
+
+
+def test_backwards_stamps_reset_the_stage() -> None:
+    segmenter = Segmenter()
+    feed(segmenter, series((5, 0.0), (10, 20.0)), start_index=100)
+    out = feed(segmenter, series((5, 0.0), (20, 20.0), (2, 0.0)), start_index=0)
+    assert segmenter.counters.backwards_resets == 1
+    assert len(out) == 1 and out[0].start_ns == 5 * P
+
+
+def test_a_movement_that_never_ends_is_bounded() -> None:
+    segmenter = Segmenter(SegmentationConfig(max_duration_s=3.0))
+    out = feed(segmenter, series((5, 0.0), (200, 20.0), (5, 0.0), (20, 20.0), (2, 0.0)))
+    assert segmenter.counters.too_long == 1
+    assert len(out) == 1 and len(out[0].speeds) == 20
+
+
+def test_a_movement_under_way_at_start_is_not_emitted() -> None:
+    out = feed(Segmenter(), series((30, 20.0), (5, 0.0), (20, 20.0), (2, 0.0)))
+    assert len(out) == 1 and out[0].start_ns == 35 * P
+
+
+def test_paper_behaviour_is_available_without_the_start_guard() -> None:
+    out = feed(Segmenter(SegmentationConfig(wait_for_rest=False)), series((30, 20.0), (5, 0.0)))
+    assert len(out) == 1 and out[0].start_ns == 0
+
+
+def test_end_hold_merges_a_one_sample_dip() -> None:
+    v = series((5, 0.0), (10, 20.0), (1, 0.0), (10, 20.0), (3, 0.0))
+    assert [len(s.speeds) for s in feed(Segmenter(), v)] == []  # two halves under 1 s each
+    held = feed(Segmenter(SegmentationConfig(end_hold_samples=2)), v)
+    assert [len(s.speeds) for s in held] == [21]
+    assert held[0].end_ns == 26 * P and held[0].ended_by_ns == 27 * P
+
+
+def test_nan_speed_reads_as_rest() -> None:
+    v = series((5, 0.0), (20, 20.0))
+    out = feed(Segmenter(), [*v, float("nan")])
+    assert len(out) == 1
+
+
+def test_asymmetry_is_peak_index_over_length() -> None:
+    assert asymmetry(np.array([1, 2, 5, 3, 2, 1, 1, 1, 1, 1], np.float32)) == pytest.approx(0.2)

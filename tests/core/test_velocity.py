@@ -1,0 +1,82 @@
+"""Velocity stage: Eq. 1, the moving region under camera noise and compression."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from carefulness_ros.core.errors import ConfigError
+from carefulness_ros.core.flow import OpticalFlowStage
+from carefulness_ros.core.segmentation import Segmenter
+from carefulness_ros.core.velocity import RegionConfig, VelocityStage, tangential_velocity
+
+NS = 1_000_000_000
+
+
+def test_tangential_velocity_is_equation_1() -> None:
+    assert tangential_velocity(3.0, 4.0, 0.0) == pytest.approx(5.0)
+    assert tangential_velocity(0.0, 0.0, 1 / 15) == pytest.approx(1 / 15)
+
+
+def test_no_moving_region_gives_zero_components() -> None:
+    stage = VelocityStage()
+    sample = stage.update(0, np.zeros((240, 320, 2), np.float32), 1 / 15)
+    assert (sample.u, sample.v, sample.moving_fraction) == (0.0, 0.0, 0.0)
+    assert sample.speed == pytest.approx(1 / 15)
+
+
+def test_a_coherent_moving_patch_reads_as_its_speed() -> None:
+    flow = np.zeros((240, 320, 2), np.float32)
+    flow[100:160, 100:180] = (30.0, -40.0)
+    sample = VelocityStage().update(0, flow, 1 / 15)
+    assert sample.u == pytest.approx(30.0)
+    assert sample.v == pytest.approx(-40.0)
+    assert sample.speed == pytest.approx(50.0, rel=1e-3)
+    assert sample.moving_fraction == pytest.approx(60 * 80 / (240 * 320))
+
+
+def test_isolated_noise_pixels_are_not_a_moving_region() -> None:
+    rng = np.random.default_rng(0)
+    flow = np.zeros((240, 320, 2), np.float32)
+    ys, xs = rng.integers(0, 240, 300), rng.integers(0, 320, 300)
+    flow[ys, xs] = (80.0, 0.0)
+    assert VelocityStage().update(0, flow, 1 / 15).moving_fraction == 0.0
+
+
+def test_non_finite_flow_is_cleaned_and_counted() -> None:
+    flow = np.zeros((240, 320, 2), np.float32)
+    flow[:10, :10] = np.nan
+    flow[50:100, 50:100] = (np.inf, 0.0)
+    stage = VelocityStage()
+    sample = stage.update(0, flow, 1 / 15)
+    assert np.isfinite(sample.speed)
+    assert stage.counters.non_finite_flows == 1
+
+
+def test_release_threshold_above_start_threshold_is_refused() -> None:
+    with pytest.raises(ConfigError, match="release_threshold"):
+        RegionConfig(magnitude_threshold=10.0, release_threshold=15.0)
+
+
+@pytest.mark.parametrize(("sigma", "quality"), [(3.0, 75), (5.0, 60)])
+def test_a_still_noisy_jpeg_scene_gives_no_segment(sigma: float, quality: int) -> None:
+    rng = np.random.default_rng(1)
+    scene = np.full((240, 320, 3), 120, np.uint8)
+    cv2.rectangle(scene, (40, 130), (280, 240), (90, 110, 140), -1)
+    cv2.circle(scene, (160, 70), 30, (60, 80, 200), -1)
+    texture = cv2.GaussianBlur(rng.normal(0, 6, (240, 320)).astype(np.float32), (0, 0), 1.2)
+    scene = np.clip(scene + texture[..., None], 0, 255).astype(np.uint8)
+    flow, velocity, segmenter = OpticalFlowStage(), VelocityStage(), Segmenter()
+    rest = []
+    for i in range(300):  # 10 s at 30 fps
+        noisy = np.clip(scene + rng.normal(0, sigma, scene.shape), 0, 255).astype(np.uint8)
+        _, buf = cv2.imencode(".jpg", noisy, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        sample = flow.update(round(i * NS / 30), cv2.imdecode(buf, cv2.IMREAD_COLOR))
+        if sample is None:
+            continue
+        v = velocity.update(sample.stamp_ns, sample.flow, sample.dt_s)
+        rest.append(v.speed)
+        assert segmenter.update(v.stamp_ns, v.speed) is None
+    assert np.median(rest) < 5.25
+    assert segmenter.counters.segments == 0

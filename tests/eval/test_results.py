@@ -1,0 +1,100 @@
+"""The paper's metrics on hand-made cases with known answers, and the JSON schema."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
+from carefulness_ros.eval.results import LabelledSegment, build_results, score_bag
+from carefulness_ros.eval.table import format_table
+from tests.conftest import cli
+
+S = 1_000_000_000
+
+
+def test_confusion_scores_with_nc_positive() -> None:
+    c = Confusion(c_c=2, c_nc=8, nc_c=1, nc_nc=9)  # rows truth
+    scores = c.scores("NC")
+    assert scores["accuracy"] == pytest.approx(11 / 20)
+    assert scores["precision"] == pytest.approx(9 / 17)
+    assert scores["recall"] == pytest.approx(9 / 10)
+    assert scores["f1"] == pytest.approx(2 * (9 / 17) * 0.9 / ((9 / 17) + 0.9))
+    assert c.as_dict() == {"C": {"C": 2, "NC": 8}, "NC": {"C": 1, "NC": 9}}
+
+
+def test_paper_simple_table_numbers_are_consistent() -> None:
+    # 96.25 % recall, 50.33 % precision -> F1 66.09 % (the paper's Simple Table result)
+    p, r = 0.5033, 0.9625
+    assert 2 * p * r / (p + r) == pytest.approx(0.6609, abs=5e-4)
+
+
+def test_a_transport_is_detected_by_the_segment_covering_half_of_it() -> None:
+    t = Annotation(10 * S, 12 * S, "transport", "C")
+    assert match_segments([(int(10.9 * S), 13 * S)], [t]).transport_to_segment == {0: 0}
+    assert match_segments([(int(11.1 * S), 13 * S)], [t]).transport_to_segment == {}
+    two = match_segments([(10 * S, int(10.8 * S)), (int(10.9 * S), 12 * S)], [t])
+    assert two.transport_to_segment == {0: 1} and two.segment_to_transport == [None, 0]
+
+
+def test_median_mad() -> None:
+    assert median_mad([1.0, 2.0, 3.0, 4.0, 100.0]) == (3.0, 1.0)
+    assert median_mad([]) == (None, None)
+
+
+def _case() -> dict:
+    truth = [Annotation(i * 10 * S, (i * 10 + 2) * S, "transport", lab, f"s{i % 2}", "shelves")
+             for i, lab in enumerate(["C", "C", "NC", "NC", "NC"])]
+    truth.append(Annotation(60 * S, 61 * S, "reach", "", "s0", "shelves"))
+    speeds = np.array([1, 5, 3], np.float32)
+    predicted = ["C", "NC", "NC", "NC", "C"]
+    segments = [LabelledSegment("b", i * 10 * S, (i * 10 + 2) * S, lab, 0.5, 10.0 + i, speeds)
+                for i, lab in enumerate(predicted)]
+    segments.append(LabelledSegment("b", 60 * S, int(61.5 * S), "NC", 0.2, 20.0, speeds))  # an "other" movement
+    return build_results([score_bag(segments, truth, 0)], annotated=True)
+
+
+def test_known_confusion_matrix_end_to_end() -> None:
+    r = _case()
+    assert r["transports"] == {"total": 5, "detected": 5}
+    assert r["classifier_invocations"] == 6
+    assert r["classification"]["confusion"] == {"C": {"C": 1, "NC": 1}, "NC": {"C": 1, "NC": 2}}
+    assert r["classification"]["accuracy"] == pytest.approx(0.6)
+    assert r["other_movements"] == {"detected": 1, "nc_fraction": 1.0}
+    assert r["recognition_time_ms"]["median"] == pytest.approx(12.5)
+    assert set(r["per_subject"]) == {"s0", "s1"}
+    assert r["per_subject"]["s0"]["transports"]["total"] == 3
+    assert "all" in format_table(r)
+
+
+def test_json_schema_fields(tmp_path: Path) -> None:
+    r = _case()
+    for key in ("transports.total", "transports.detected", "classification.accuracy", "classification.f1",
+                "classification.precision", "classification.recall", "classification.confusion",
+                "other_movements.detected", "other_movements.nc_fraction", "recognition_time_ms.median",
+                "recognition_time_ms.mad"):
+        node = r
+        for part in key.split("."):
+            node = node[part]
+    seg = r["segments"][0]
+    assert set(seg) >= {"start_s", "end_s", "label", "p_careful", "matched"}
+    json.dumps(r)  # serialisable
+
+
+def test_evaluate_cli_writes_json_and_report(short_bag: Path, tmp_path: Path, random_model: Path) -> None:
+    out, report = tmp_path / "r.json", tmp_path / "report"
+    result = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(out), "--report",
+                 str(report))
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["schema"] == "carefulness_ros.evaluation/1" and data["partial"] is False
+    assert data["transports"]["total"] == 4
+    assert data["transports"]["detected"] >= 3
+    assert (report / "report.md").is_file()
+    assert (report / "confusion_all.png").stat().st_size > 1000
+    assert (report / "timeline_0.png").stat().st_size > 1000
+    assert "detected" in result.stdout

@@ -1,0 +1,158 @@
+"""Damaged bags in both storage formats: one line naming the file and the damage, non-zero exit, no traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from carefulness_ros.core.synth.session import scenario_sessions
+from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+from tests.conftest import cli
+
+DATA = {"mcap": "*.mcap", "sqlite3": "*.db3"}
+
+
+@pytest.fixture(scope="module", params=["mcap", "sqlite3"])
+def pristine(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    out = tmp_path_factory.mktemp(f"pristine-{request.param}") / "bag"
+    write_sessions(scenario_sessions("shelves", 1, seed=8, trials=2), out, WriteOptions(storage=request.param),
+                   progress=False)
+    return request.param, out
+
+
+def damaged(pristine: tuple[str, Path], tmp_path: Path, how: str) -> Path:
+    storage, src = pristine
+    bag = tmp_path / f"{how}_{storage}"
+    shutil.copytree(src, bag)
+    (data,) = bag.glob(DATA[storage])
+    size = data.stat().st_size
+    if how == "truncated":
+        with data.open("r+b") as fh:
+            fh.truncate(size // 2)
+    elif how == "overwritten":
+        with data.open("r+b") as fh:
+            fh.seek(size // 2)
+            fh.write(os.urandom(4096))
+    elif how == "no_metadata":
+        (bag / "metadata.yaml").unlink()
+    return bag
+
+
+def assert_one_line_failure(result, bag: Path, words: str) -> None:
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr + result.stdout
+    lines = [line for line in result.stderr.splitlines() if bag.name in line]
+    assert lines, result.stderr
+    assert words in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(("how", "words"), [("truncated", "is truncated"),
+                                            ("no_metadata", "metadata.yaml is missing")])
+def test_unreadable_bags_are_named_with_the_damage(pristine, tmp_path: Path, random_model: Path, how: str,
+                                                   words: str) -> None:
+    bag = damaged(pristine, tmp_path, how)
+    result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(tmp_path / "r.json"))
+    assert_one_line_failure(result, bag, words)
+    assert json.loads((tmp_path / "r.json").read_text())["partial"] is True
+
+
+def test_overwritten_bytes_are_detected(pristine, tmp_path: Path, random_model: Path) -> None:
+    storage, _ = pristine
+    bag = damaged(pristine, tmp_path, "overwritten")
+    result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(tmp_path / "r.json"))
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr
+    assert "SHA-256 mismatch" in result.stderr or "read " in result.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["partial"] is True
+
+
+def test_results_of_good_bags_are_still_written_next_to_a_damaged_one(pristine, tmp_path: Path,
+                                                                       random_model: Path) -> None:
+    _, good = pristine
+    bad = damaged(pristine, tmp_path, "truncated")
+    out = tmp_path / "r.json"
+    result = cli("evaluate", str(good), str(bad), "--model", str(random_model), "--json", str(out))
+    assert result.returncode != 0
+    report = json.loads(out.read_text())
+    assert report["partial"] is True
+    assert report["transports"]["total"] == 2
+    assert [b["error"] is None for b in report["bags"]] == [True, False]
+
+
+def test_train_and_replay_refuse_damaged_bags(pristine, tmp_path: Path) -> None:
+    bag = damaged(pristine, tmp_path, "truncated")
+    result = cli("train", str(bag), "--out", str(tmp_path / "m"), "--epochs", "1")
+    assert_one_line_failure(result, bag, "is truncated")
+    result = cli("replay", str(bag), timeout=60)
+    assert_one_line_failure(result, bag, "is truncated")
+
+
+def _strip_checksum(bag: Path) -> None:
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"]["custom_data"] = None
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+
+
+def test_a_foreign_truncated_bag_cannot_be_opened(pristine, tmp_path: Path, random_model: Path) -> None:
+    bag = damaged(pristine, tmp_path, "truncated")
+    _strip_checksum(bag)  # as written by another tool
+    result = cli("evaluate", str(bag), "--model", str(random_model))
+    assert_one_line_failure(result, bag, "cannot be opened as a bag")
+
+
+def test_a_foreign_sqlite3_bag_with_overwritten_pages_is_read_up_to_the_damage(pristine, tmp_path: Path,
+                                                                                random_model: Path) -> None:
+    storage, _ = pristine
+    if storage != "sqlite3":
+        pytest.skip("only sqlite3 locates damage; MCAP from rosbags has no CRCs (see test_overwritten_bytes...)")
+    bag = damaged(pristine, tmp_path, "overwritten")
+    _strip_checksum(bag)
+    out = tmp_path / "r.json"
+    result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(out))
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "partly read" in result.stderr and " of " in result.stderr
+    report = json.loads(out.read_text())
+    assert report["partial"] is True
+    assert report["bags"][0]["read"].startswith(str(bag))
+
+
+def test_bag_without_an_image_topic_and_empty_topic(tmp_path: Path, random_model: Path) -> None:
+    from rosbags.rosbag2 import Writer
+
+    from carefulness_ros.io.typestore import typestore
+
+    bag = tmp_path / "no_images"
+    with Writer(bag, version=9) as writer:
+        writer.add_connection("camera/image_raw", "sensor_msgs/msg/Image", typestore=typestore())  # no messages
+    result = cli("evaluate", str(bag), "--model", str(random_model))
+    assert_one_line_failure(result, bag, "has no readable frames")
+
+
+def test_unknown_message_types_are_reported(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import get_types_from_msg
+
+    from carefulness_ros.io.typestore import typestore
+
+    store = typestore()
+    bag = tmp_path / "unknown"
+    custom = get_types_from_msg("int32 x", "lab_msgs/msg/Secret")
+    with Writer(bag, version=9) as writer:
+        from rosbags.typesys import Stores, get_typestore
+
+        other = get_typestore(Stores.ROS2_JAZZY)
+        other.register(custom)
+        conn = writer.add_connection("secret", "lab_msgs/msg/Secret", typestore=other)
+        writer.write(conn, 1, other.serialize_cdr(other.types["lab_msgs/msg/Secret"](x=1), "lab_msgs/msg/Secret"))
+    _ = store
+    result = cli("evaluate", str(bag), "--model", "/nonexistent/model")
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    result = cli("replay", str(bag), timeout=60)
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert "lab_msgs/msg/Secret" in result.stderr + result.stdout

@@ -1,0 +1,103 @@
+"""The multi-process graph: same labels as offline evaluation, restart after kill -9, clean SIGTERM."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
+
+from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.ros import qos
+from carefulness_ros.ros.launcher import ALL_NODES, GraphOptions, Launcher
+from tests.conftest import cli
+from tests.ros.harness import ros
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_through_ros_gives_the_labels_of_offline_evaluation(short_bag: Path, tmp_path: Path,
+                                                            random_model: Path) -> None:
+    offline, live = tmp_path / "offline.json", tmp_path / "live.json"
+    r1 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(offline))
+    assert r1.returncode == 0, r1.stderr
+    r2 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(live), "--through-ros")
+    assert r2.returncode == 0, r2.stderr
+    a, b = json.loads(offline.read_text()), json.loads(live.read_text())
+    assert a["classifier_invocations"] >= 4  # transports and some reaches/returns passed segmentation
+    key = [(s["start_s"], s["end_s"], s["label"]) for s in a["segments"]]
+    assert [(s["start_s"], s["end_s"], s["label"]) for s in b["segments"]] == key
+    for x, y in zip(a["segments"], b["segments"], strict=True):
+        assert x["p_careful"] == pytest.approx(y["p_careful"], abs=1e-4)
+    stamps = [s["end_s"] for s in b["segments"]]
+    assert stamps == sorted(stamps)
+    assert b["recognition_time_ms"]["median"] > 0
+
+
+def _graph(random_model: Path, nodes=ALL_NODES) -> Launcher:
+    lines: list[str] = []
+    launcher = Launcher(GraphOptions(nodes=nodes, node_params={"classifier": [("model", str(random_model))],
+                                                               "camera_source": [("seed", "3")]}),
+                        log=lines.append)
+    launcher.lines = lines  # type: ignore[attr-defined]
+    return launcher
+
+
+@pytest.mark.parametrize("victim", ["optical_flow", "segmentation", "classifier"])
+def test_a_killed_node_is_restarted_and_labels_resume(random_model: Path, victim: str) -> None:
+    launcher = _graph(random_model)
+    with ros() as h:
+        labels = h.collect(CarefulnessLabel, "carefulness/labels", qos.LABELS, wait=False)
+        velocity = h.collect(TangentialVelocity, "carefulness/velocity", qos.STAGE, wait=False)
+        launcher.start()
+        try:
+            assert h.spin_until(lambda: len(labels) >= 1, 40.0), "\n".join(launcher.lines)  # type: ignore[attr-defined]
+            proc = next(p for p in launcher.processes if p.name == victim)
+            old_pid = proc.process.pid
+            killed_at = time.time_ns()
+            os.kill(old_pid, signal.SIGKILL)
+            assert h.spin_until(lambda: proc.process.pid != old_pid and proc.restarts == 1, 5.0)
+            before = len(velocity)
+            assert h.spin_until(lambda: len(velocity) > before + 15, 8.0)  # the 15 Hz series is back
+            first_after = len(labels)
+            assert h.spin_until(lambda: len(labels) > first_after, 30.0), "no label after the restart"
+            late = [m for m in labels[first_after:]]
+            for m in late:  # the interrupted movement is dropped, never merged with the next
+                assert not (time_ns(m.segment_start) < killed_at < time_ns(m.segment_end))
+        finally:
+            launcher.stop()
+    assert all(p.process.poll() is not None for p in launcher.processes)
+
+
+def test_sigterm_stops_every_process_cleanly_within_3_s(random_model: Path, tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "carefulness_ros.cli", "run", "--source", "synthetic",
+                             "--model", str(random_model)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=os.environ.copy())
+    with ros() as h:
+        labels = h.collect(CarefulnessLabel, "carefulness/labels", qos.LABELS, wait=False)
+        assert h.spin_until(lambda: h.probe.count_publishers("/carefulness/labels") >= 1, 30.0)
+        assert h.spin_until(lambda: len(labels) >= 1, 40.0)
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) == len(ALL_NODES)
+    started = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=10)
+    assert time.monotonic() - started < 3.0
+    assert proc.returncode == 0, out
+    assert "terminate called" not in out and "Traceback" not in out
+    for pid in children:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+
+
+def test_a_node_that_cannot_start_stops_the_graph_with_a_reason(tmp_path: Path) -> None:
+    result = cli("run", "--model", str(tmp_path / "nope"), "--duration", "20", timeout=60)
+    assert result.returncode == 1
+    assert "nope.json is missing" in result.stdout + result.stderr
+    assert "classifier could not start" in result.stdout + result.stderr
+    _ = stamp_ns

@@ -1,0 +1,189 @@
+"""Each node in-process through real DDS: message in, stage, message out; bad input counted, not fatal."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from carefulness_msgs.msg import CarefulnessLabel, FlowField, MotionSegment, TangentialVelocity
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Image
+
+from carefulness_ros.ros import qos
+from carefulness_ros.ros.classifier import ClassifierNode
+from carefulness_ros.ros.convert import to_time
+from carefulness_ros.ros.optical_flow import OpticalFlowNode
+from carefulness_ros.ros.segmentation import SegmentationNode
+from carefulness_ros.ros.spin import StartupError
+from carefulness_ros.ros.velocity import VelocityNode
+from tests.core.test_flow import translated_stream
+from tests.ros.harness import ros
+
+NS = 1_000_000_000
+pytestmark = pytest.mark.ros
+
+
+def image_msg(stamp_ns: int, gray: np.ndarray) -> Image:
+    msg = Image(height=gray.shape[0], width=gray.shape[1], encoding="mono8", step=gray.shape[1])
+    msg.header.stamp = to_time(stamp_ns)
+    msg.data = gray.tobytes()
+    return msg
+
+
+def prime(h, pub, node) -> None:
+    """Best-effort DDS drops the first samples after matching: send a warm-up frame until one arrives."""
+    warmup = image_msg(0, np.zeros((240, 320), np.uint8))
+    for _ in range(100):
+        pub.publish(warmup)
+        if h.spin_until(lambda: node._counters["frames"] >= 1, 0.1):
+            return
+    raise AssertionError("the camera link never delivered a frame")
+
+
+def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
+        pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+        prime(h, pub, node)
+        for stamp, frame in translated_stream(45.0, 30.0, 1.5):
+            done = node._stage.counters.frames
+            pub.publish(image_msg(stamp + 10 * NS, frame))  # after a gap: no pair with the warm-up frame
+            assert h.spin_until(lambda d=done: node._stage.counters.frames > d, 5.0)  # taken by the stage
+        # 45 frames at 30 fps: 23 kept at 15 Hz, the first only starts a pair
+        assert h.spin_until(lambda: len(flows) == 22, 5.0), len(flows)
+        f = flows[-1]
+        assert (f.width, f.height) == (320, 240)
+        assert f.dt == pytest.approx(1 / 15, rel=1e-3)
+        field = np.frombuffer(f.data, "<f4").reshape(240, 320, 2)
+        assert abs(np.median(field[60:180, 60:260, 0])) == pytest.approx(45.0, rel=0.08)
+        assert node._counters["dropped_superseded"] == 0
+
+
+def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        diagnostics = h.collect(DiagnosticArray, "/diagnostics", qos.STAGE)
+        pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+        prime(h, pub, node)
+        bad = Image(height=240, width=320, encoding="mono8", step=320)
+        bad.data = b"\0" * 1000  # far shorter than step x height
+        bad.header.stamp = to_time(2 * NS)
+        pub.publish(bad)
+        assert h.spin_until(lambda: node._counters["invalid_images"] == 1, 5.0)
+        unsupported = image_msg(4 * NS, np.zeros((240, 320), np.uint8))
+        unsupported.encoding = "32FC1"
+        pub.publish(unsupported)
+        assert h.spin_until(lambda: node._counters["invalid_images"] == 2, 5.0)
+        assert h.spin_until(lambda: any(s.level == DiagnosticStatus.WARN for d in diagnostics for s in d.status), 5.0)  # WARN
+        flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
+        for stamp, frame in translated_stream(30.0, 15.0, 0.3):
+            done = node._stage.counters.frames
+            pub.publish(image_msg(stamp + 10 * NS, frame))
+            assert h.spin_until(lambda d=done: node._stage.counters.frames > d, 5.0)
+        assert h.spin_until(lambda: len(flows) >= 4, 5.0), len(flows)
+
+
+def test_velocity_node_measures_a_moving_patch() -> None:
+    with ros() as h:
+        h.add(VelocityNode(context=h.context))
+        out = h.collect(TangentialVelocity, "carefulness/velocity", qos.STAGE)
+        pub = h.publisher(FlowField, "carefulness/flow", qos.STAGE)
+        field = np.zeros((240, 320, 2), np.float32)
+        field[80:160, 100:200] = (30.0, 40.0)
+        msg = FlowField(dt=1 / 15, width=320, height=240)
+        msg.header.stamp = to_time(NS)
+        msg.data = field.tobytes()
+        pub.publish(msg)
+        broken = FlowField(dt=1 / 15, width=320, height=240)
+        broken.data = b"\0" * 10
+        pub.publish(broken)
+        assert h.spin_until(lambda: len(out) >= 1)
+        assert out[0].speed == pytest.approx(50.0, rel=1e-3)
+        assert (out[0].header.stamp.sec, out[0].header.stamp.nanosec) == (1, 0)
+        assert out[0].moving_fraction == pytest.approx(80 * 100 / (240 * 320))
+
+
+def test_segmentation_node_emits_movements_when_they_end() -> None:
+    with ros() as h:
+        h.add(SegmentationNode(context=h.context))
+        out = h.collect(MotionSegment, "carefulness/segments", qos.STAGE)
+        pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
+        speeds = [0.0] * 5 + [30.0] * 20 + [0.0] * 3 + [25.0] * 5 + [0.0] * 3  # one long, one short
+        for i, v in enumerate(speeds):
+            msg = TangentialVelocity(speed=v, dt=1 / 15)
+            msg.header.stamp = to_time(i * NS // 15)
+            pub.publish(msg)
+            h.executor.spin_once(timeout_sec=0.005)
+        assert h.spin_until(lambda: len(out) >= 1)
+        h.spin_until(lambda: False, 0.3)
+        assert len(out) == 1
+        seg = out[0]
+        assert len(seg.speed) == 20 and seg.sequence == 1
+        assert (seg.header.stamp.sec * NS + seg.header.stamp.nanosec) == 25 * NS // 15
+
+
+def test_classifier_node_labels_a_segment_with_the_ending_stamp(random_model: Path) -> None:
+    with ros(["test", "--ros-args", "-p", f"model:={random_model}"]) as h:
+        node = h.add(ClassifierNode(context=h.context))
+        out = h.collect(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        pub = h.publisher(MotionSegment, "carefulness/segments", qos.STAGE)
+        seg = MotionSegment(sample_period=1 / 15, speed=list(np.linspace(10, 80, 30)), asymmetry=0.9, sequence=4)
+        seg.header.stamp = to_time(7 * NS + 5)
+        seg.start, seg.end = to_time(5 * NS), to_time(7 * NS)
+        pub.publish(seg)
+        assert h.spin_until(lambda: len(out) == 1)
+        label = out[0]
+        assert (label.header.stamp.sec, label.header.stamp.nanosec) == (7, 5)
+        assert label.label in (CarefulnessLabel.CAREFUL, CarefulnessLabel.NOT_CAREFUL)
+        assert 0.0 <= label.p_careful <= 1.0 and label.sequence == 4
+        assert label.duration == pytest.approx(2.0)
+        assert label.model_hash == node._classifier.short_hash and label.model_name == "untrained"
+
+
+def test_classifier_node_refuses_to_start_without_a_model(tmp_path: Path) -> None:
+    with ros(["test", "--ros-args", "-p", f"model:={tmp_path / 'missing'}"]) as h, \
+            pytest.raises(StartupError, match="missing.json is missing"):
+        ClassifierNode(context=h.context)
+
+
+def test_invalid_parameters_are_refused_with_the_reason() -> None:
+    with ros() as h:
+        node = h.add(SegmentationNode(context=h.context))
+        result = node.set_parameters([Parameter("segmentation.min_duration_s", Parameter.Type.DOUBLE, -1.0)])[0]
+        assert not result.successful
+        assert "min_duration_s" in result.reason or "range" in result.reason
+        assert node._stage.config.min_duration_s == 1.0
+        ok = node.set_parameters([Parameter("segmentation.tau", Parameter.Type.DOUBLE, 8.0)])[0]
+        assert ok.successful and node._stage.config.tau == 8.0
+        flow = h.add(VelocityNode(context=h.context))
+        refused = flow.set_parameters([Parameter("region.release_threshold", Parameter.Type.DOUBLE, 50.0)])[0]
+        assert not refused.successful and "release_threshold" in refused.reason
+
+
+def test_parameters_are_declared_with_descriptions_and_ranges() -> None:
+    with ros() as h:
+        node = h.add(SegmentationNode(context=h.context))
+        d = node.describe_parameter("segmentation.tau")
+        assert "tau" in d.description and d.type == ParameterType.PARAMETER_DOUBLE
+        assert d.floating_point_range[0].from_value == 0.0
+
+
+def test_parameters_load_from_a_ros2_yaml_file(tmp_path: Path) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("segmentation:\n  ros__parameters:\n    segmentation.tau: 9.5\n"
+                      "    segmentation.end_hold_samples: 2\n")
+    with ros(["test", "--ros-args", "--params-file", str(params)]) as h:
+        node = h.add(SegmentationNode(context=h.context))
+        assert node._stage.config.tau == 9.5
+        assert node._stage.config.end_hold_samples == 2
+
+
+def test_topics_are_relative_so_namespaces_and_remaps_work() -> None:
+    with ros(["test", "--ros-args", "-r", "__ns:=/robot1", "-r", "carefulness/segments:=moves"]) as h:
+        node = h.add(SegmentationNode(context=h.context))
+        names = {p.topic_name for p in node.publishers}
+        assert "/robot1/moves" in names

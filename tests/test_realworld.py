@@ -1,0 +1,51 @@
+"""Real footage nobody here made: segments only while the arm moves; stills, cuts and compression do no harm."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from carefulness_ros.io.extract import extract
+from carefulness_ros.io.video import import_video
+from tests.conftest import cli, realworld
+
+# When the arm is in the scene and moving, read off the clip frame by frame (seconds from the first frame).
+BOTTLE_MOVING = [(5.8, 7.4), (11.2, 13.5), (15.8, 18.1), (21.9, 24.5), (27.2, 29.1), (30.8, 32.2), (34.5, 37.1)]
+TOLERANCE_S = 0.4
+
+
+def _inside_motion(start: float, end: float) -> bool:
+    return any(s - TOLERANCE_S <= start and end <= e + TOLERANCE_S for s, e in BOTTLE_MOVING)
+
+
+def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path) -> None:
+    bag = tmp_path / "bottle"
+    import_video(realworld("bottle-detection.mp4"), bag, progress=False)
+    f = extract(bag, use_cache=False)
+    spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
+    assert len(spans) >= 5, spans
+    assert all(_inside_motion(a, b) for a, b in spans), spans
+    detected = sum(any(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING)
+    assert detected >= 6, spans
+
+
+def test_bottle_clip_evaluates_without_error(tmp_path: Path, random_model: Path) -> None:
+    bag = tmp_path / "bottle"
+    result = cli("import-video", str(realworld("bottle-detection.mp4")), str(bag))
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "r.json"
+    result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["annotated"] is False
+    assert all(_inside_motion(s["start_s"], s["end_s"]) for s in data["segments"])
+
+
+def test_short_sign_language_clips_run_through_the_stages(tmp_path: Path) -> None:
+    for name in ("book.mkv", "milk.mkv", "walk.mkv"):
+        bag = tmp_path / name
+        frames, duration = import_video(realworld(name), bag, progress=False)
+        f = extract(bag, use_cache=False)
+        assert frames >= 50 and abs(duration - frames / 30.0) < 0.05  # 30 fps clips of 1.7-4 s
+        assert len(f.stamps) >= int(duration * 15) - 3  # the 15 Hz series, no sample lost
+        assert all(s.duration_s >= 1.0 for s in f.segments)
