@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -56,9 +57,8 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def cli(*args: str, timeout: float = 300) -> "subprocess.CompletedProcess[str]":
+def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run the carefulness command in a subprocess (as a user would)."""
-    import subprocess
     import sys
 
     return subprocess.run([sys.executable, "-m", "carefulness_ros.cli", *args], capture_output=True, text=True,

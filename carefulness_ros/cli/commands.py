@@ -10,4 +10,5 @@ def add_parsers(sub: Any) -> None:
 
     train_cmd.add_parser(sub)
     eval_cmd.add_parsers(sub)
+    eval_cmd.add_bench_parser(sub)
     graph_cmd.add_parsers(sub)

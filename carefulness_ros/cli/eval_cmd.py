@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -208,4 +209,33 @@ def run_record(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
     print("recorded " + ", ".join(f"{k}: {v}" for k, v in recorder.counts.items()) if recorder.counts
           else "recorded nothing (no requested topic was published)")
+    return 0
+
+
+def add_bench_parser(sub: Any) -> None:
+    p = sub.add_parser("bench", help="measure latency, live load, offline throughput, readiness and inference",
+                       description="Runs the performance measurements of the README's BENCHMARKS section and "
+                       "prints one table. Runs DDS on localhost in the current ROS_DOMAIN_ID.")
+    p.add_argument("--runs", type=int, default=3, help="latency runs (default 3)")
+    p.add_argument("--seconds", type=float, default=90.0, help="length of each latency run (default 90)")
+    p.add_argument("--load-minutes", type=float, default=10.0, help="live-load run length; 0 skips it")
+    p.add_argument("--bags", nargs="*", type=Path, default=[], help="bags for the offline throughput measure")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--model", type=Path, default=None)
+    p.add_argument("--json", type=Path, default=None)
+    p.set_defaults(func=run_bench_cmd)
+
+
+def run_bench_cmd(args: argparse.Namespace) -> int:
+    from carefulness_ros.bench import format_bench, run_bench
+    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.io.extract import find_bags
+
+    if args.runs < 1 or args.seconds <= 0:
+        raise UserError("--runs must be at least 1 and --seconds positive")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    bags = find_bags(args.bags) if args.bags else []
+    results = run_bench(args.runs, args.seconds, args.load_minutes, bags, args.workers, args.model, args.json,
+                        log=lambda s: print(s, file=sys.stderr, flush=True))
+    print(format_bench(results))
     return 0

@@ -173,7 +173,7 @@ def run_echo(args: argparse.Namespace) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     if args.duration:
-        timer = threading.Timer(args.duration, lambda: rclpy.try_shutdown())
+        timer = threading.Timer(args.duration, rclpy.try_shutdown)
         timer.daemon = True
         timer.start()
     try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, TypeVar
 
 from carefulness_ros.core.errors import ConfigError
@@ -26,7 +27,7 @@ def validate(config: Any) -> None:
             raise ConfigError(f"{f.name}={value!r} is not one of {', '.join(choices)}.")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
-        if value != value:  # NaN
+        if isinstance(value, float) and math.isnan(value):
             raise ConfigError(f"{f.name} is NaN; give a number.")
         if low is not None and value < low:
             raise ConfigError(f"{f.name}={value} is below its minimum {low}.")

@@ -111,7 +111,7 @@ class OpticalFlowStage:
         if self.config.method == "dis":
             preset = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
                       "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}[self.config.dis_preset]
-            self._dis = cv2.DISOpticalFlow_create(preset)
+            self._dis = cv2.DISOpticalFlow_create(preset)  # type: ignore[attr-defined]
 
     def accepts(self, stamp_ns: int) -> bool:
         """Whether a frame with this stamp would be used; lets callers skip decoding dropped frames."""

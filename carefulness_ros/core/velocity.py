@@ -75,11 +75,11 @@ class VelocityStage:
         """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
         c = self.config
         magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])
-        mask = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
+        mask: np.ndarray = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
         if self._kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
         if c.min_component_area > 1 and mask.any():
-            count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            _count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
             small = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] < c.min_component_area) + 1
             if small.size:
                 mask[np.isin(labels, small)] = 0

@@ -9,11 +9,11 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from carefulness_ros.eval.offline import BagOutcome  # noqa: E402
-from carefulness_ros.eval.table import format_table  # noqa: E402
+from carefulness_ros.eval.offline import BagOutcome
+from carefulness_ros.eval.table import format_table
 
 
 def _confusion_png(group: dict[str, Any], title: str, path: Path) -> None:

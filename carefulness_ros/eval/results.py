@@ -108,7 +108,7 @@ def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
         "classifier_invocations": len(scored),
         "recognition_time_ms": {"median": None if med is None else round(med, 3),
                                 "mad": None if mad is None else round(mad, 3)},
-        "labels": {"C": sum(s.segment.label == "C" for s in scored), "NC": sum(s.segment.label == "NC" for s in scored)},
+        "labels": {lab: sum(s.segment.label == lab for s in scored) for lab in ("C", "NC")},
     }
     if not annotated:
         return out
@@ -128,7 +128,8 @@ def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
         "other_movements": {"detected": len(others),
                             "nc_fraction": round(sum(s.segment.label == "NC" for s in others) / len(others), 4)
                             if others else None},
-        "kinematics": {"MD": {"C": _describe(md["C"]), "NC": _describe(md["NC"]), "p_value": _rank_p(md["C"], md["NC"])},
+        "kinematics": {"MD": {"C": _describe(md["C"]), "NC": _describe(md["NC"]),
+                              "p_value": _rank_p(md["C"], md["NC"])},
                        "AD_MD": {"C": _describe(ad["C"]), "NC": _describe(ad["NC"]),
                                  "p_value": _rank_p(ad["C"], ad["NC"])},
                        "test": "Mann-Whitney U (Wilcoxon rank-sum), two-sided"},

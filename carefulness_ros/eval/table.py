@@ -42,7 +42,7 @@ def format_table(results: dict[str, Any]) -> str:
         lines.append("-" * len(header))
         lines += [_row(name, g) for name, g in subjects.items()]
     c = results["classification"]["confusion"]
-    lines += ["", f"confusion (rows truth, columns prediction):   C      NC",
+    lines += ["", "confusion (rows truth, columns prediction):   C      NC",
               f"                                       C  {c['C']['C']:5d}  {c['C']['NC']:5d}",
               f"                                       NC {c['NC']['C']:5d}  {c['NC']['NC']:5d}"]
     k = results.get("kinematics", {})

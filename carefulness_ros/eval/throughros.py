@@ -6,6 +6,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -33,7 +34,8 @@ def _first_stamp(bag: Path, topic: str) -> int:
     try:
         connections = [c for c in reader.connections if c.topic == topic]
         for c, _, raw in reader.messages(connections=connections):
-            return stamp_ns(reader.deserialize(raw, c.msgtype).header)
+            msg: Any = reader.deserialize(raw, c.msgtype)
+            return stamp_ns(msg.header)
     finally:
         reader.close()
     raise BagError(f"{bag}: the image topic {topic} has no messages")
@@ -66,7 +68,7 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     def on_published(msgtype: str, raw: bytes, wall: float) -> None:
         published[stamp_ns(store.deserialize_cdr(raw, msgtype).header)] = wall
 
-    labels: list[tuple[CarefulnessLabel, float]] = []
+    labels: list[tuple[Any, float]] = []
     segments: dict[int, np.ndarray] = {}
     context = rclpy.Context()
     rclpy.init(args=["evaluate"], context=context)
@@ -75,9 +77,10 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
                        on_published=on_published, context=context)
     label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels",
                                            lambda m: labels.append((m, time.monotonic())), qos.LABELS)
-    player.create_subscription(MotionSegment, "carefulness/segments",
-                               lambda m: segments.__setitem__(stamp_ns(m.header), np.asarray(m.speed, np.float32)),
-                               qos.STAGE)
+    def on_segment(msg: Any) -> None:
+        segments[stamp_ns(msg.header)] = np.asarray(msg.speed, np.float32)
+
+    player.create_subscription(MotionSegment, "carefulness/segments", on_segment, qos.STAGE)
     executor.add_node(player)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()

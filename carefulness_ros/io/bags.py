@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import hashlib
 
 import numpy as np
 import yaml
@@ -90,7 +89,7 @@ def verify(path: Path) -> None:
         return  # bags from other tools carry no checksum
     for item in str(sums).split(";"):
         name, _, recorded = item.partition("=")
-        size_text, _, digest = recorded.partition(":")
+        size_text, _, digest = recorded.rpartition(":") if ":" in recorded else ("", "", recorded)
         data = path / name
         if not data.is_file():
             raise BagError(f"{path}: the data file {name} is missing")
@@ -152,7 +151,7 @@ def iter_frames(reader: AnyReader, topic: str, report: ReadReport) -> Iterator[F
     try:
         for connection, _, raw in reader.messages(connections=connections):
             try:
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg: Any = reader.deserialize(raw, connection.msgtype)
             except Exception:  # a damaged record: count it, keep reading
                 report.undecodable += 1
                 continue
@@ -167,7 +166,7 @@ def read_annotations(reader: AnyReader) -> list[Annotation]:
     connections = [c for c in reader.connections if c.msgtype == ANNOTATION]
     out = []
     for connection, _, raw in reader.messages(connections=connections):
-        m = reader.deserialize(raw, connection.msgtype)
+        m: Any = reader.deserialize(raw, connection.msgtype)
         out.append(Annotation(time_ns(m.start), time_ns(m.end),
                               KIND_NAMES[m.kind] if m.kind < len(KIND_NAMES) else "other",
                               LABEL_NAMES[m.label] if m.label < len(LABEL_NAMES) else "",
@@ -226,7 +225,7 @@ class BagWriter:
 
         header = _header(ns, self.frame_id)
         if self.compressed:
-            ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+            _ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
             msg = msgtype(COMPRESSED)(header=header, format="jpeg", data=buf.reshape(-1))
         else:
             rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

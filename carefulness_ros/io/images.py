@@ -66,14 +66,12 @@ def image_to_gray(msg: Any) -> np.ndarray:
         big_endian = bool(getattr(msg, "is_bigendian", 0))
         pixels = np.ascontiguousarray(rows).view(">u2" if big_endian else "<u2").astype(np.uint16, copy=False)
         pixels = pixels.reshape(height, width, channels)
-        gray16 = pixels[..., 0] if channels == 1 else cv2.cvtColor(pixels, conversion)  # type: ignore[arg-type]
+        gray16: np.ndarray = pixels[..., 0] if channels == 1 else cv2.cvtColor(pixels, conversion)  # type: ignore[arg-type]
         return gray16
-    pixels = rows.reshape(height, width * channels) if channels == 2 else rows.reshape(height, width, channels)
+    pixels8: np.ndarray = rows.reshape(height, width, channels)
     if conversion is None:
-        return pixels.reshape(height, width)
-    if channels == 2:
-        return cv2.cvtColor(pixels.reshape(height, width, 2), conversion)
-    return cv2.cvtColor(pixels, conversion)
+        return pixels8.reshape(height, width)
+    return cv2.cvtColor(pixels8, conversion)
 
 
 def compressed_to_gray(msg: Any) -> np.ndarray:

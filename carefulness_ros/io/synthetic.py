@@ -45,7 +45,7 @@ def write_sessions(specs: Sequence[SessionSpec], out: Path, options: WriteOption
                 ns = t0 + round(t_s * 1e9)
                 writer.write_frame(ns, frame)
                 if round(t_s * options.fps) % max(1, round(options.fps)) == 0:
-                    writer.write_camera_info(ns, int(info["width"]), int(info["height"]), info["k"])  # type: ignore[arg-type]
+                    writer.write_camera_info(ns, int(info["width"]), int(info["height"]), info["k"])
                 bar.update()
             for m in plan.movements:
                 a = Annotation(t0 + round(m.start_s * 1e9), t0 + round(m.end_s * 1e9), m.kind, m.label,

@@ -31,7 +31,8 @@ def import_video(video: Path, out: Path, fps: float | None = None, annotations: 
         raise VideoError(f"{video}: the video reports no frame rate; give one with --fps")
     gt = read_csv(annotations, EPOCH_NS) if annotations else []
     written, first, last_ns = 0, None, EPOCH_NS
-    bar = tqdm(total=total or None, unit="frame", desc=f"import {video.name}", disable=None if progress else True, leave=False)
+    bar = tqdm(total=total or None, unit="frame", desc=f"import {video.name}",
+               disable=None if progress else True, leave=False)
     with BagWriter(out, compressed=compressed, storage=storage) as writer:
         index = 0
         while True:

@@ -116,9 +116,11 @@ class TrainResult:
 
 
 def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequence[Sample],
-          config: TrainConfig = TrainConfig(), model_config: ModelConfig = ModelConfig(),
+          config: TrainConfig | None = None, model_config: ModelConfig | None = None,
           progress: bool = True) -> TrainResult:
     """Fit the network; the weights of the epoch with the lowest validation loss are kept."""
+    config = config or TrainConfig()
+    model_config = model_config or ModelConfig()
     if not train_set or not val_set:
         raise ValueError("training needs non-empty training and validation sets")
     torch.manual_seed(config.seed)

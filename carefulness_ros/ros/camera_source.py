@@ -103,7 +103,7 @@ class CameraSourceNode(Node):
 
     def _publish_bgr(self, bgr: np.ndarray, stamp: int) -> None:
         if self._compressed:
-            ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 90])
+            _ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 90])
             msg: Any = CompressedImage(format="jpeg")
             msg.data = buf.tobytes()
         else:

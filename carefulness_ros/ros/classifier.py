@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
 from rclpy.node import Node
 
@@ -39,7 +40,7 @@ class ClassifierNode(Node):
         self.create_subscription(MotionSegment, "carefulness/segments", self._on_segment, qos.STAGE)
         self._monitor = StageMonitor(self, "classifier", lambda: {"labels": self._labels,
                                                                   "invalid_segments": self._invalid})
-        self._classifier.predict_batch([[1.0] * 15])  # warm up so the first label is as fast as the rest
+        self._classifier.predict_batch([np.ones(15, np.float32)])  # warm up so the first label is as fast as the rest
         self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready")
 
     def _on_segment(self, msg: MotionSegment) -> None:

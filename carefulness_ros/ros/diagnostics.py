@@ -46,7 +46,8 @@ class StageMonitor:
         drops = sum(v for k, v in counters.items() if "drop" in k or "invalid" in k)
         status = DiagnosticStatus(name=self._name, hardware_id="carefulness_ros")
         if drops > self._last_drops:
-            status.level, status.message = DiagnosticStatus.WARN, f"{drops - self._last_drops} dropped in the last {elapsed:.1f} s"
+            status.level = DiagnosticStatus.WARN
+            status.message = f"{drops - self._last_drops} dropped in the last {elapsed:.1f} s"
         else:
             status.level, status.message = DiagnosticStatus.OK, "ok"
         mean_ms = self._busy / self._count * 1e3 if self._count else 0.0

@@ -6,6 +6,7 @@ paths, namespaces) are passed as argv items, never through a shell.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -23,10 +24,8 @@ STOP_TIMEOUT_S = 2.5
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
+    with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
 
 
 @dataclass
@@ -137,10 +136,8 @@ class Launcher:
             self._stopping.set()
             live = [p.process for p in self._procs if p.process is not None and p.process.poll() is None]
             for proc in live:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     proc.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
             deadline = time.monotonic() + STOP_TIMEOUT_S
             for proc in live:
                 try:

@@ -145,9 +145,15 @@ class Recorder(Node):
                     continue
                 self._connections[name] = self._writer.add_connection(name, msgtype, typestore=self._store)
                 self.counts[name] = 0
-                self.create_subscription(message_class(msgtype), name,
-                                         lambda raw, n=name: self._write(n, raw), qos_for(msgtype), raw=True)
+                self.create_subscription(message_class(msgtype), name, self._writer_for(name), qos_for(msgtype),
+                                         raw=True)
                 self.get_logger().info(f"recording {name} ({msgtype})")
+
+    def _writer_for(self, name: str) -> Callable[[bytes], None]:
+        def write(raw: bytes) -> None:
+            self._write(name, raw)
+
+        return write
 
     def _write(self, name: str, raw: bytes) -> None:
         with self._lock:

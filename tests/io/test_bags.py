@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -29,8 +30,7 @@ def test_round_trip(tmp_path: Path, storage: str, compressed: bool) -> None:
         frames = list(iter_frames(reader, topic, report))
         assert len(frames) == int(plan.duration_s * 15) == report.read == report.expected
         assert frames[0].stamp_ns == EPOCH_NS
-        assert all(b.stamp_ns - a.stamp_ns == pytest.approx(1e9 / 15, abs=1) for a, b in zip(frames, frames[1:],
-                                                                                          strict=False))
+        assert all(b.stamp_ns - a.stamp_ns == pytest.approx(1e9 / 15, abs=1) for a, b in itertools.pairwise(frames))
         assert message_to_gray(frames[0].msg).shape == (240, 320)
         assert read_annotations(reader) == sorted(written, key=lambda a: a.start_ns)
         topics = {c.topic for c in reader.connections}

@@ -14,7 +14,7 @@ from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
 from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
 from carefulness_ros.ml.store import load_model, save_model
-from carefulness_ros.ml.train import Sample, TrainConfig, evaluate_samples, split_samples, train
+from carefulness_ros.ml.train import Sample, TrainConfig, split_samples, train
 
 
 def test_output_does_not_depend_on_padding() -> None:

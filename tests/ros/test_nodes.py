@@ -78,7 +78,10 @@ def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
         unsupported.encoding = "32FC1"
         pub.publish(unsupported)
         assert h.spin_until(lambda: node._counters["invalid_images"] == 2, 5.0)
-        assert h.spin_until(lambda: any(s.level == DiagnosticStatus.WARN for d in diagnostics for s in d.status), 5.0)  # WARN
+        def warned() -> bool:
+            return any(s.level == DiagnosticStatus.WARN for d in diagnostics for s in d.status)
+
+        assert h.spin_until(warned, 5.0)
         flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
         for stamp, frame in translated_stream(30.0, 15.0, 0.3):
             done = node._stage.counters.frames
@@ -146,7 +149,7 @@ def test_classifier_node_labels_a_segment_with_the_ending_stamp(random_model: Pa
 
 def test_classifier_node_refuses_to_start_without_a_model(tmp_path: Path) -> None:
     with ros(["test", "--ros-args", "-p", f"model:={tmp_path / 'missing'}"]) as h, \
-            pytest.raises(StartupError, match="missing.json is missing"):
+            pytest.raises(StartupError, match=r"missing\.json is missing"):
         ClassifierNode(context=h.context)
 
 
@@ -187,3 +190,20 @@ def test_topics_are_relative_so_namespaces_and_remaps_work() -> None:
         node = h.add(SegmentationNode(context=h.context))
         names = {p.topic_name for p in node.publishers}
         assert "/robot1/moves" in names
+
+
+def test_behaviour_example_turns_gentle_after_a_careful_label() -> None:
+    from std_msgs.msg import String
+
+    from carefulness_ros.ros.behaviour_example import GENTLE, NORMAL, BehaviourExample
+
+    with ros() as h:
+        node = h.add(BehaviourExample(context=h.context))
+        profiles = h.collect(String, "behaviour/handling_profile", qos.LABELS)
+        pub = h.publisher(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        pub.publish(CarefulnessLabel(label=CarefulnessLabel.CAREFUL, p_careful=0.55))  # not confident enough
+        pub.publish(CarefulnessLabel(label=CarefulnessLabel.CAREFUL, p_careful=0.9))
+        assert h.spin_until(lambda: node.profile == GENTLE)
+        pub.publish(CarefulnessLabel(label=CarefulnessLabel.NOT_CAREFUL, p_careful=0.1))
+        assert h.spin_until(lambda: node.profile == NORMAL)
+        assert h.spin_until(lambda: any('"gentle"' in p.data for p in profiles))

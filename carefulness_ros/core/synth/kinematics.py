@@ -3,18 +3,20 @@
 The base of every movement is the minimum-jerk profile (Flash & Hogan, 1985, J. Neurosci. 5:1688), whose
 speed is v(τ) ∝ τ²(1-τ)² on normalised time τ ∈ [0, 1]: symmetric, AD/MD = 0.5. We generalise it to
 v(τ) ∝ τ^a (1-τ)^b, whose position is the regularised incomplete beta function I_τ(a+1, b+1) and whose
-peak sits at a/(a+b). Care and precision demands lengthen movements, lower their peak and prolong the
+peak sits at a/(a+b). Care and precision demands lengthen movements, lower their peak and prolong
+the
 deceleration phase (Marteniuk et al., 1987, Can. J. Psychol. 41:365 — fragile vs. robust objects;
 MacKenzie et al., 1987, Q. J. Exp. Psychol. 39A:629 — deceleration time grows with accuracy demands;
 Lastrico et al., 2021 — carefulness from glass transport). A careful transport is therefore slower
 (duration ratio > 1) with b > a (AD/MD < 0.5); a not-careful transport, and reaching/returning without
-an object, stays near the symmetric profile. Physiological tremor (8–12 Hz, a few tenths of a mm for postural tremor; Elble & Koller 1990)
-is added on top, smaller for careful movements, which are smoother.
+an object, stays near the symmetric profile. Physiological tremor (8–12 Hz, a few tenths of a mm;
+Elble & Koller 1990) is added on top, smaller for careful movements, which are smoother.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.special import betainc
@@ -73,10 +75,13 @@ SKIN_TONES = [(189, 208, 238), (160, 190, 225), (120, 160, 205), (90, 125, 170),
 
 def random_subject(rng: np.random.Generator, subject_id: str, left_handed_p: float = 0.1) -> SubjectProfile:
     """Draw a subject: speed, amplitude, handedness, tremor, pauses, curvature, colours and build."""
-    skin = SKIN_TONES[int(rng.integers(len(SKIN_TONES)))]
-    skin = tuple(int(np.clip(c + rng.normal(0, 8), 0, 255)) for c in skin)
-    sleeve = tuple(int(x) for x in rng.integers(20, 235, 3))
-    shirt = sleeve if rng.random() < 0.6 else tuple(int(x) for x in rng.integers(20, 235, 3))
+    def color(values: Any) -> tuple[int, int, int]:
+        b, g, r = (int(np.clip(v, 0, 255)) for v in values)
+        return b, g, r
+
+    skin = color(np.asarray(SKIN_TONES[int(rng.integers(len(SKIN_TONES)))]) + rng.normal(0, 8, 3))
+    sleeve = color(rng.integers(20, 235, 3))
+    shirt = sleeve if rng.random() < 0.6 else color(rng.integers(20, 235, 3))
     scale = float(rng.normal(1.0, 0.06))
     return SubjectProfile(
         subject_id=subject_id,
@@ -87,9 +92,9 @@ def random_subject(rng: np.random.Generator, subject_id: str, left_handed_p: flo
         pause_s=float(np.clip(rng.normal(0.55, 0.12), 0.35, 0.9)),
         rest_s=float(np.clip(rng.normal(1.2, 0.3), 0.7, 2.0)),
         curvature=float(rng.normal(0.0, 0.08)),
-        skin_bgr=skin,  # type: ignore[arg-type]
-        sleeve_bgr=sleeve,  # type: ignore[arg-type]
-        shirt_bgr=shirt,  # type: ignore[arg-type]
+        skin_bgr=skin,
+        sleeve_bgr=sleeve,
+        shirt_bgr=shirt,
         shoulder_half_width_m=0.19 * scale,
         upper_arm_m=0.30 * scale,
         forearm_m=0.33 * scale,  # forearm plus hand to the grip point

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -65,7 +66,7 @@ class Camera:
         uv = np.stack([WIDTH / 2 + f * pc[:, 0] / z, HEIGHT / 2 - f * pc[:, 1] / z], axis=1)
         return uv, z
 
-    def camera_info(self) -> dict[str, object]:
+    def camera_info(self) -> dict[str, Any]:
         f = self.focal_px
         return {"width": WIDTH, "height": HEIGHT, "k": [f, 0.0, WIDTH / 2, 0.0, f, HEIGHT / 2, 0.0, 0.0, 1.0]}
 
@@ -235,19 +236,19 @@ class Renderer:
               color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(np.stack([a, b]))
         f = self.camera.focal_px
-        w = max(2, int(round(f * width_m / float(z.mean()))))
+        w = max(2, round(f * width_m / float(z.mean())))
         p0, p1 = tuple(int(x) for x in np.round(uv[0])), tuple(int(x) for x in np.round(uv[1]))
         dark = tuple(int(c * 0.65) for c in color)
         light = tuple(int(min(255, c * 1.15)) for c in color)
         cv2.line(img, p0, p1, dark, w, cv2.LINE_AA)
         cv2.line(img, p0, p1, color, max(1, int(w * 0.7)), cv2.LINE_AA)
-        offset = (int(round(-w * 0.15)), int(round(-w * 0.15)))
+        offset = (round(-w * 0.15), round(-w * 0.15))
         cv2.line(img, (p0[0] + offset[0], p0[1] + offset[1]), (p1[0] + offset[0], p1[1] + offset[1]), light,
                  max(1, int(w * 0.25)), cv2.LINE_AA)
 
     def _blob(self, img: np.ndarray, center: np.ndarray, radius_m: float, color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(center[None])
-        r = max(2, int(round(self.camera.focal_px * radius_m / float(z[0]))))
+        r = max(2, round(self.camera.focal_px * radius_m / float(z[0])))
         c = tuple(int(x) for x in np.round(uv[0]))
         cv2.circle(img, c, r, tuple(int(v * 0.7) for v in color), -1, cv2.LINE_AA)
         cv2.circle(img, (c[0] - r // 4, c[1] - r // 4), max(1, int(r * 0.75)), color, -1, cv2.LINE_AA)
@@ -256,8 +257,8 @@ class Renderer:
         top = base + np.array([0.0, 0.11, 0.0])
         uv, z = self.camera.project(np.stack([base, top]))
         f = self.camera.focal_px
-        half = max(2, int(round(f * 0.036 / float(z.mean()))))
-        (u0, v0), (u1, v1) = np.round(uv).astype(int)
+        half = max(2, round(f * 0.036 / float(z.mean())))
+        (u0, v0), (_u1, v1) = np.round(uv).astype(int)
         roi = img[max(0, v1):max(0, v0), max(0, u0 - half):max(0, u0 + half)]
         if roi.size:
             fill = np.array([200, 170, 120] if full else [150, 160, 165], np.float32)

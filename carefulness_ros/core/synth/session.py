@@ -221,6 +221,7 @@ class SessionRenderer:
         return m.controls[-1].copy(), None
 
     def pose_at(self, t_s: float) -> Pose:
+        hand: np.ndarray
         hand, moving = self.hand_at(t_s)
         tremor_m = self.plan.subject.tremor_mm * 1e-3 * (0.5 if moving is not None and moving.careful else 1.0)
         hand = hand + tremor_m * np.sin(2 * math.pi * self._tremor_hz * t_s + self._tremor_phase)
@@ -243,8 +244,8 @@ class SessionRenderer:
     def frame(self, t_s: float) -> np.ndarray:
         img = self._renderer.render(self.pose_at(t_s), self.plan.side, t_s)
         if self._jpeg_quality:
-            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
-            img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+            _ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
+            img = cv2.imdecode(buf, cv2.IMREAD_COLOR)  # type: ignore[assignment]
         return img
 
     def frames(self, fps: float = 30.0) -> Iterator[tuple[float, np.ndarray]]:

@@ -1,0 +1,285 @@
+"""`carefulness bench`: measures the performance targets and prints one table (no timing in the tests)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+def _proc_times(pid: int) -> tuple[float, int]:
+    """(cpu seconds, rss bytes) of a process from /proc."""
+    with open(f"/proc/{pid}/stat") as fh:
+        parts = fh.read().rsplit(")", 1)[1].split()
+    cpu = (int(parts[11]) + int(parts[12])) / CLK_TCK
+    rss = int(parts[21]) * PAGE
+    return cpu, rss
+
+
+@dataclass
+class LiveRun:
+    latencies_ms: list[float] = field(default_factory=list)
+    velocity_stamps: list[int] = field(default_factory=list)
+    ready_s: float = float("nan")
+    cpu_fraction: float = float("nan")  # of one core, pipeline nodes together
+    cpu_by_node: dict[str, float] = field(default_factory=dict)
+    rss_mb: dict[str, list[float]] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
+             log: Callable[[str], None] = lambda s: None) -> LiveRun:
+    """The multi-process graph on the live synthetic 30 fps stream; measured from this (separate) process."""
+    import rclpy
+    from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.ros import qos
+    from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
+
+    params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("flow.method", flow_method)],
+                                                "camera_source": [("fps", "30.0")]}
+    if model is not None:
+        params["classifier"] = [("model", str(model))]
+    run = LiveRun()
+    context = rclpy.Context()
+    rclpy.init(args=["bench"], context=context)
+    node = Node("carefulness_bench", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    def on_label(msg: Any) -> None:
+        run.latencies_ms.append((node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6)
+
+    label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
+    def on_velocity(msg: Any) -> None:
+        run.velocity_stamps.append(stamp_ns(msg.header))
+
+    node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params), log=log)
+    t0 = time.monotonic()
+    launcher.start()
+    topics = ("camera/image_raw", "carefulness/flow", "carefulness/velocity", "carefulness/segments")
+    try:
+        while time.monotonic() - t0 < 60:
+            if launcher.failed:
+                raise RuntimeError(launcher.failed)
+            if label_sub.get_publisher_count() >= 1 and all(node.count_subscribers(t) >= 1 and
+                                                            node.count_publishers(t) >= 1 for t in topics):
+                run.ready_s = time.monotonic() - t0
+                break
+            time.sleep(0.02)
+        pids = {p.name: p.process.pid for p in launcher.processes if p.process is not None}
+        warm = time.monotonic()
+        time.sleep(min(10.0, seconds / 4))  # warm-up excluded from CPU accounting
+        start = {n: _proc_times(pid) for n, pid in pids.items()}
+        run.velocity_stamps.clear()
+        begin = time.monotonic()
+        samples = 0
+        while time.monotonic() - begin < seconds:
+            time.sleep(min(10.0, seconds / 20))
+            samples += 1
+            for n, pid in pids.items():
+                run.rss_mb.setdefault(n, []).append(_proc_times(pid)[1] / 1e6)
+        elapsed = time.monotonic() - begin
+        end = {n: _proc_times(pid) for n, pid in pids.items()}
+        run.cpu_by_node = {n: (end[n][0] - start[n][0]) / elapsed for n in pids}
+        run.cpu_fraction = sum(v for n, v in run.cpu_by_node.items() if n in PIPELINE)
+        run.seconds = elapsed + (begin - warm)
+    finally:
+        launcher.stop()
+        executor.shutdown()
+        spinner.join(timeout=2)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return run
+
+
+def lost_samples(stamps: list[int], rate_hz: float = 15.0) -> int:
+    """Feature samples missing from a 15 Hz series (gaps longer than 1.5 periods)."""
+    if len(stamps) < 2:
+        return 0
+    d = np.diff(np.asarray(stamps, np.int64)) / 1e9
+    return int(sum(max(0, round(x * rate_hz) - 1) for x in d if x > 1.5 / rate_hz))
+
+
+def offline_throughput(bags: list[Path], workers: int, method: str = "farneback") -> dict[str, float]:
+    """Real-time factor of the offline stages on `bags` and the share of time inside the flow call."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        parts = list(pool.map(_profile_bag, bags, [method] * len(bags)))
+    wall = time.perf_counter() - t0
+    media = sum(p["media_s"] for p in parts)
+    busy = sum(p["total_s"] for p in parts)
+    flow = sum(p["flow_s"] for p in parts)
+    return {"media_s": media, "wall_s": wall, "realtime_factor": media / wall, "flow_share": flow / busy,
+            "decode_share": sum(p["decode_s"] for p in parts) / busy,
+            "read_share": sum(p["read_s"] for p in parts) / busy}
+
+
+def _profile_bag(bag: Path, method: str) -> dict[str, float]:
+    import cv2
+
+    from carefulness_ros.core import flow as flow_module
+    from carefulness_ros.core.flow import FlowConfig
+    from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
+    from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader
+    from carefulness_ros.io.images import message_to_gray
+
+    cv2.setNumThreads(1)
+    spent = {"flow": 0.0, "decode": 0.0}
+    original = cv2.calcOpticalFlowFarneback
+    dis_calc = None
+
+    def timed(*a: Any, **k: Any) -> Any:
+        t = time.perf_counter()
+        out = original(*a, **k)
+        spent["flow"] += time.perf_counter() - t
+        return out
+
+    flow_module.cv2.calcOpticalFlowFarneback = timed
+    try:
+        t_total = time.perf_counter()
+        pipeline = FeaturePipeline(PipelineConfig(flow=FlowConfig(method=method)))
+        if method == "dis":
+            dis_calc = pipeline.flow._dis.calc  # type: ignore[union-attr]
+
+            class Timed:
+                def calc(self, *a: Any) -> Any:
+                    t = time.perf_counter()
+                    out = dis_calc(*a)  # type: ignore[misc]
+                    spent["flow"] += time.perf_counter() - t
+                    return out
+
+            pipeline.flow._dis = Timed()
+        reader = open_reader(bag)
+        topic, _ = choose_image_topic(reader, bag, None)
+        first = last = None
+        t_read = time.perf_counter()
+        read_s = 0.0
+        for frame in iter_frames(reader, topic, ReadReport(bag)):
+            read_s += time.perf_counter() - t_read
+            first = first or frame.stamp_ns
+            last = frame.stamp_ns
+            if pipeline.accepts(frame.stamp_ns):
+                t = time.perf_counter()
+                gray = message_to_gray(frame.msg)
+                spent["decode"] += time.perf_counter() - t
+                pipeline.update(frame.stamp_ns, gray)
+            t_read = time.perf_counter()
+        reader.close()
+        total = time.perf_counter() - t_total
+    finally:
+        flow_module.cv2.calcOpticalFlowFarneback = original
+    return {"media_s": ((last or 0) - (first or 0)) / 1e9, "total_s": total, "flow_s": spent["flow"],
+            "decode_s": spent["decode"], "read_s": read_s}
+
+
+def inference_ms(model: Path | None, n: int = 300) -> tuple[float, float]:
+    import torch
+
+    from carefulness_ros.ml.infer import CarefulnessClassifier
+
+    torch.set_num_threads(1)
+    clf = CarefulnessClassifier(model)
+    rng = np.random.default_rng(0)
+    seqs = [rng.uniform(5, 120, int(rng.integers(15, 60))).astype(np.float32) for _ in range(n)]
+    clf.predict(seqs[0])
+    times = []
+    for s in seqs:
+        t = time.perf_counter()
+        clf.predict(s)
+        times.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def _pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], workers: int,
+              model: Path | None, out_json: Path | None, log: Callable[[str], None] = print) -> dict[str, Any]:
+    results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    log(f"latency: {runs} runs of {seconds:.0f} s of the live 30 fps graph ...")
+    live = [live_run(seconds, model) for _ in range(runs)]
+    medians = [statistics.median(r.latencies_ms) for r in live if r.latencies_ms]
+    p99s = [_pct(r.latencies_ms, 99) for r in live if r.latencies_ms]
+    results["latency_ms"] = {"median_of_runs": statistics.median(medians) if medians else None,
+                             "run_medians": medians, "p99_of_runs": statistics.median(p99s) if p99s else None,
+                             "run_p99": p99s, "labels": [len(r.latencies_ms) for r in live]}
+    results["graph_ready_s"] = {"median": statistics.median([r.ready_s for r in live]),
+                                "runs": [r.ready_s for r in live]}
+    if load_minutes > 0:
+        log(f"live load: {load_minutes:.0f} min at 30 fps ...")
+        load = live_run(load_minutes * 60, model)
+        rss = {n: v for n, v in load.rss_mb.items()}
+        growth = {n: (v[-1] - v[len(v) // 4]) for n, v in rss.items() if len(v) > 4}
+        results["live_load"] = {"seconds": load.seconds, "cpu_of_one_core_pipeline": load.cpu_fraction,
+                                "cpu_by_node": load.cpu_by_node,
+                                "velocity_samples": len(load.velocity_stamps),
+                                "lost_15hz_samples": lost_samples(load.velocity_stamps),
+                                "rss_mb_last": {n: v[-1] for n, v in rss.items()},
+                                "rss_growth_mb_after_warmup": growth}
+    if bags:
+        log(f"offline: {len(bags)} bags on {workers} workers, Farneback and DIS ...")
+        results["offline"] = {"farneback": offline_throughput(bags, workers, "farneback"),
+                              "dis": offline_throughput(bags, workers, "dis")}
+    med, p99 = inference_ms(model)
+    results["inference_ms"] = {"median": med, "p99": p99}
+    if out_json:
+        out_json.write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+def format_bench(r: dict[str, Any]) -> str:
+    def f(x: Any, spec: str = ".1f") -> str:
+        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+    lat = r["latency_ms"]
+    rows = [("recognition latency, median [ms]", f(lat["median_of_runs"]), "<= 35",
+             "runs: " + ", ".join(f(x) for x in lat["run_medians"])),
+            ("recognition latency, p99 [ms]", f(lat["p99_of_runs"]), "<= 70",
+             "runs: " + ", ".join(f(x) for x in lat["run_p99"])),
+            ("graph ready after launch [s]", f(r["graph_ready_s"]["median"], ".2f"), "<= 5",
+             "runs: " + ", ".join(f(x, ".2f") for x in r["graph_ready_s"]["runs"])),
+            ("classifier inference, median [ms]", f(r["inference_ms"]["median"], ".2f"), "<= 2",
+             f"p99 {f(r['inference_ms']['p99'], '.2f')}")]
+    if "live_load" in r:
+        load = r["live_load"]
+        rows += [("live load: CPU of one core, pipeline", f(100 * load["cpu_of_one_core_pipeline"], ".0f") + "%",
+                  "<= 60%", ", ".join(f"{k} {100 * v:.0f}%" for k, v in load["cpu_by_node"].items())),
+                 ("live load: lost 15 Hz samples", str(load["lost_15hz_samples"]), "0",
+                  f"of {load['velocity_samples']} in {load['seconds'] / 60:.1f} min"),
+                 ("live load: RSS growth after warm-up [MB]",
+                  f(max(load["rss_growth_mb_after_warmup"].values(), default=0.0)), "flat",
+                  ", ".join(f"{k} {v:.0f}" for k, v in load["rss_mb_last"].items()) + " MB at the end")]
+    if "offline" in r:
+        for method, o in r["offline"].items():
+            rows += [(f"offline {method}: real-time factor", f(o["realtime_factor"]) + "x", ">= 4x" if method ==
+                      "farneback" else "", f"{o['media_s']:.0f} s of video in {o['wall_s']:.0f} s"),
+                     (f"offline {method}: time outside the flow call", f(100 * (1 - o["flow_share"]), ".0f") + "%",
+                      "<= 15%" if method == "farneback" else "",
+                      f"decode {100 * o['decode_share']:.0f}%, bag read {100 * o['read_share']:.0f}%")]
+    width = max(len(a) for a, *_ in rows)
+    lines = [f"{'measure':<{width}}  {'value':>9}  {'target':>7}  notes", "-" * (width + 40)]
+    lines += [f"{a:<{width}}  {b:>9}  {c:>7}  {d}" for a, b, c, d in rows]
+    return "\n".join(lines)
