@@ -39,16 +39,24 @@ if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
 fi
 mkdir -p "$stamps"
-pip=("$venv/bin/python" -m pip --disable-pip-version-check -q)
+pip_log="$stamps/pip.log"
+pip() {  # quiet unless it fails; the full log stays in $pip_log
+  if ! "$venv/bin/python" -m pip --disable-pip-version-check -q "$@" >>"$pip_log" 2>&1; then
+    tail -30 "$pip_log" >&2
+    echo "setup: 'pip $*' failed (full log: $pip_log)" >&2
+    return 1
+  fi
+}
 
 deps_fp=$(fingerprint pyproject.toml launch_scripts/setup.sh)
 if [ "$(cat "$stamps/deps" 2>/dev/null)" != "$deps_fp" ]; then
   say "installing dependencies (first time about 1-2 minutes)"
-  "${pip[@]}" install --upgrade pip setuptools wheel
+  : >"$pip_log"
+  pip install --upgrade pip setuptools wheel
   # The CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
-  "${pip[@]}" install "torch==2.13.0" || "${pip[@]}" install "torch==2.13.0" --index-url https://download.pytorch.org/whl/cpu
-  command -v cmake >/dev/null 2>&1 || "${pip[@]}" install cmake
-  "${pip[@]}" install -e ".[dev,interfaces]"
+  pip install "torch==2.13.0" || pip install "torch==2.13.0" --index-url https://download.pytorch.org/whl/cpu
+  command -v cmake >/dev/null 2>&1 || pip install cmake
+  pip install -e ".[dev,interfaces]"
   echo "$deps_fp" >"$stamps/deps"
   rm -f "$stamps/interfaces"
 fi
