@@ -101,8 +101,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         else:
             config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
             outcomes = evaluate_offline(bags, classifier, config, args.image_topic, args.annotations, args.workers)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         interrupted = True
+        outcomes = list(getattr(stop, "partial", outcomes))
         print("carefulness evaluate: interrupted; reporting what was computed so far", file=sys.stderr)
     done = [o for o in outcomes if not o.error]
     annotated = any(o.annotations for o in done)

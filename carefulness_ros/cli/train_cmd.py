@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     result = train(train_set, val_set, test_set, config)
     extra = {
         "description": "BiLSTM (32 units per direction) over tangential velocity V(t) at 15 Hz",
-        "training_data": {"bags": [str(b) for b in bags], "sequences": counts,
+        "training_data": {"bags": [b.name for b in bags], "sequences": counts,
                           "subjects": {"train": sorted({s.subject for s in train_set}),
                                        "validation": sorted({s.subject for s in val_set}),
                                        "test": sorted({s.subject for s in test_set})},

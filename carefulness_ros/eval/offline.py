@@ -10,7 +10,7 @@ from pathlib import Path
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.pipeline import PipelineConfig
 from carefulness_ros.eval.results import LabelledSegment
-from carefulness_ros.io.extract import BagFeatures, extract_many
+from carefulness_ros.io.extract import BagFeatures, ExtractOutcome, Interrupted, extract_many
 
 
 @dataclass
@@ -42,14 +42,18 @@ def label_features(features: BagFeatures, classifier: object) -> list[LabelledSe
 def evaluate_offline(bags: Sequence[Path], classifier: object, config: PipelineConfig | None = None,
                      topic: str | None = None, annotations: Sequence[Path] | None = None, workers: int = 2,
                      progress: bool = True) -> list[BagOutcome]:
-    outcomes = []
-    extracted = extract_many(list(bags), config, topic, list(annotations) if annotations else None, workers,
-                             progress=progress, desc="evaluate")
-    for item in extracted:
-        if item.features is None:
-            outcomes.append(BagOutcome(item.path, error=item.error, partial=True))
-            continue
-        f = item.features
-        outcomes.append(BagOutcome(item.path, label_features(f, classifier), f.annotations, f.origin_ns, f,
-                                   summary=f.report.summary(), partial=f.report.partial))
-    return outcomes
+    try:
+        extracted = extract_many(list(bags), config, topic, list(annotations) if annotations else None, workers,
+                                 progress=progress, desc="evaluate")
+    except Interrupted as stop:
+        raise Interrupted([_outcome(item, classifier) for item in stop.partial]) from None
+    return [_outcome(item, classifier) for item in extracted]
+
+
+def _outcome(item: ExtractOutcome, classifier: object) -> BagOutcome:
+    """Labelled segments of one extracted bag, or its error."""
+    if item.features is None:
+        return BagOutcome(item.path, error=item.error, partial=True)
+    f = item.features
+    return BagOutcome(item.path, label_features(f, classifier), f.annotations, f.origin_ns, f,
+                      summary=f.report.summary(), partial=f.report.partial)

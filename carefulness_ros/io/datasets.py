@@ -8,6 +8,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from carefulness_ros.core.synth.session import SessionSpec, dataset_sessions
+from carefulness_ros.io.extract import ignore_sigint
 from carefulness_ros.io.synthetic import WriteOptions, write_sessions
 
 
@@ -36,7 +37,7 @@ def write_dataset(name: str, out: Path, seed: int = 0, fps: float = 30.0, compre
                 shutil.rmtree(path)
             jobs.append((spec, path, options))
     if jobs:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=ignore_sigint) as pool:
             for _ in tqdm(pool.map(_write_one, jobs), total=len(jobs), unit="session", desc=f"dataset {name}"):
                 pass
     return bags

@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -178,6 +179,21 @@ def find_bags(inputs: list[Path]) -> list[Path]:
     return bags
 
 
+def ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops them and reports what was finished."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a multi-bag run; carries what was finished before it."""
+
+    def __init__(self, partial: list[Any]) -> None:
+        super().__init__("interrupted")
+        self.partial = partial
+
+
 @dataclass
 class ExtractOutcome:
     path: Path
@@ -209,16 +225,21 @@ def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: 
     jobs = [(b, config, topic, annotations[i] if annotations else None, use_cache) for i, b in enumerate(bags)]
     bar = tqdm(total=len(jobs), unit="bag", desc=desc, disable=None if progress else True, leave=False)
     results: list[ExtractOutcome] = []
+    pool = None
     try:
         if workers <= 1 or len(jobs) == 1:
             for job in jobs:
                 results.append(_extract_job(job))
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-                for outcome in pool.map(_extract_job, jobs):
-                    results.append(outcome)
-                    bar.update()
+            pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=ignore_sigint)
+            for outcome in pool.map(_extract_job, jobs):
+                results.append(outcome)
+                bar.update()
+    except KeyboardInterrupt:
+        raise Interrupted(results) from None
     finally:
         bar.close()
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
     return results

@@ -84,7 +84,8 @@ class CameraSourceNode(Node):
             self._new_session()
             return
         frame = self._renderer.frame(t_s)
-        self._publish_bgr(frame, now_ns)
+        # stamped when the frame is complete, as a camera stamps at capture: rendering is not pipeline latency
+        self._publish_bgr(frame, self.get_clock().now().nanoseconds)
         while self._pending and self._pending[0].end_s <= t_s:
             m = self._pending.pop(0)
             self._publish_annotation(m.kind, m.label, self._t0_ns + round(m.start_s * 1e9),

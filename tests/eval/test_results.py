@@ -98,3 +98,33 @@ def test_evaluate_cli_writes_json_and_report(short_bag: Path, tmp_path: Path, ra
     assert (report / "confusion_all.png").stat().st_size > 1000
     assert (report / "timeline_0.png").stat().st_size > 1000
     assert "detected" in result.stdout
+
+
+def test_ctrl_c_reports_what_was_computed(short_bag: Path, tmp_path: Path, random_model: Path) -> None:
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cache = tmp_path / "cache"
+    second = tmp_path / "second"
+    shutil.copytree(short_bag, second)
+    os.utime(second / "metadata.yaml")  # a different cache key: the second bag is computed afresh
+    out = tmp_path / "r.json"
+    proc = subprocess.Popen([sys.executable, "-m", "carefulness_ros.cli", "evaluate", str(short_bag), str(second),
+                             "--model", str(random_model), "--json", str(out), "--workers", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "CAREFULNESS_CACHE": str(cache)})
+    deadline = time.monotonic() + 120
+    while not [p for p in cache.glob("*.npz") if ".tmp." not in p.name] and time.monotonic() < deadline \
+            and proc.poll() is None:
+        time.sleep(0.05)  # waiting for the first bag's result to land, with a deadline
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    report = json.loads(out.read_text())
+    assert report["partial"] is True
+    assert report["transports"]["total"] == 4  # the first bag's results were kept

@@ -64,8 +64,9 @@ def ros(args: list[str] | None = None) -> Iterator[Harness]:
     try:
         yield harness
     finally:
+        nodes = list(executor.get_nodes())
         executor.shutdown()
-        for node in list(executor.get_nodes()):
+        for node in nodes:
             close = getattr(node, "close", None)
             if close is not None:
                 close()

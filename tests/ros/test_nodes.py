@@ -207,3 +207,24 @@ def test_behaviour_example_turns_gentle_after_a_careful_label() -> None:
         pub.publish(CarefulnessLabel(label=CarefulnessLabel.NOT_CAREFUL, p_careful=0.1))
         assert h.spin_until(lambda: node.profile == NORMAL)
         assert h.spin_until(lambda: any('"gentle"' in p.data for p in profiles))
+
+
+def test_recorder_writes_the_pipeline_topics_to_mcap(tmp_path: Path) -> None:
+    from carefulness_ros.io.bags import open_reader
+    from carefulness_ros.ros.replay import Recorder
+
+    out = tmp_path / "rec"
+    with ros() as h:
+        recorder = h.add(Recorder(out, ["carefulness/labels"], context=h.context))
+        pub = h.probe.create_publisher(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        assert h.spin_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+        for i in range(5):
+            pub.publish(CarefulnessLabel(label=CarefulnessLabel.CAREFUL, p_careful=0.1 * i, sequence=i))
+        assert h.spin_until(lambda: recorder.counts.get("/carefulness/labels", 0) == 5, 10.0)
+    reader = open_reader(out)
+    try:
+        conn = [c for c in reader.connections if c.topic == "/carefulness/labels"]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conn)]
+    finally:
+        reader.close()
+    assert [m.sequence for m in msgs] == [0, 1, 2, 3, 4]
