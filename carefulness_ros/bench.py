@@ -283,3 +283,110 @@ def format_bench(r: dict[str, Any]) -> str:
     lines = [f"{'measure':<{width}}  {'value':>9}  {'target':>7}  notes", "-" * (width + 40)]
     lines += [f"{a:<{width}}  {b:>9}  {c:>7}  {d}" for a, b, c, d in rows]
     return "\n".join(lines)
+
+
+def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Live 30 fps input for `minutes` with injected faults; every segment must get exactly one label.
+
+    Faults: 2 % of frames dropped at random, a 1.5 s camera gap, a backwards stamp jump of 5 s (a looping
+    bag), a forward jump of 3 s, and kill -9 of optical_flow and of velocity (restarted by the launcher).
+    """
+    import signal
+
+    import rclpy
+    from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import Image
+
+    from carefulness_ros.core.synth.session import SessionRenderer, plan_session, scenario_sessions
+    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.ros import qos
+    from carefulness_ros.ros.convert import to_time
+    from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
+
+    params = {"classifier": [("model", str(model))]} if model else {}
+    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), log=lambda s: None)
+    context = rclpy.Context()
+    rclpy.init(args=["soak"], context=context)
+    node = Node("carefulness_soak", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    segments: list[int] = []
+    labels: list[int] = []
+    def keep(into: list[int]) -> Callable[[Any], None]:
+        return lambda msg: into.append(stamp_ns(msg.header))
+
+    node.create_subscription(MotionSegment, "carefulness/segments", keep(segments), qos.STAGE)
+    node.create_subscription(CarefulnessLabel, "carefulness/labels", keep(labels), qos.LABELS)
+    pub = node.create_publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    rng = np.random.default_rng(seed)
+    events: list[str] = []
+    frames = dropped = 0
+    try:
+        launcher.start()
+        deadline = time.monotonic() + 60
+        while pub.get_subscription_count() < 1 or node.count_publishers("carefulness/labels") < 1:
+            if launcher.failed or time.monotonic() > deadline:
+                raise RuntimeError(launcher.failed or "graph not ready")
+            time.sleep(0.05)
+        time.sleep(3.0)  # the classifier imports torch after its topic appears
+        total = minutes * 60.0
+        schedule = {0.25: "kill optical_flow", 0.40: "camera gap 1.5 s", 0.50: "stamp jump -5 s",
+                    0.60: "stamp jump +3 s", 0.75: "kill velocity"}
+        done: set[float] = set()
+        session, renderer, t_session = 0, None, 0.0
+        offset_ns, gap_until = 0, 0.0
+        start = time.monotonic()
+        next_frame = start
+        while (now := time.monotonic()) - start < total:
+            if now < next_frame:
+                time.sleep(next_frame - now)
+                continue
+            next_frame += 1 / 30
+            progress = (now - start) / total
+            for at, what in schedule.items():
+                if progress >= at and at not in done:
+                    done.add(at)
+                    events.append(f"{now - start:.0f} s: {what}")
+                    if what.startswith("kill"):
+                        victim = next(p for p in launcher.processes if p.name == what.split()[1])
+                        os.kill(victim.process.pid, signal.SIGKILL)  # type: ignore[union-attr]
+                    elif what.startswith("camera gap"):
+                        gap_until = now + 1.5
+                    elif "-5" in what:
+                        offset_ns -= 5_000_000_000
+                    else:
+                        offset_ns += 3_000_000_000
+            if renderer is None or now - t_session >= renderer.plan.duration_s:
+                spec = scenario_sessions("shelves", session + 1, seed)[session]
+                renderer = SessionRenderer(plan_session("shelves", spec.subject, spec.seed))
+                session, t_session = session + 1, now
+            frame = renderer.frame(now - t_session)
+            frames += 1
+            if now < gap_until or rng.random() < 0.02:
+                dropped += 1
+                continue
+            gray = frame[..., 1].copy()
+            msg = Image(height=240, width=320, encoding="mono8", step=320)
+            msg.header.stamp = to_time(node.get_clock().now().nanoseconds + offset_ns)
+            msg.data = gray.tobytes()
+            pub.publish(msg)
+        time.sleep(3.0)  # let the last labels arrive
+    finally:
+        launcher.stop()
+        executor.shutdown()
+        spinner.join(timeout=2)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    seg_set, lab_counts = set(segments), {s: labels.count(s) for s in set(labels)}
+    restarts = {p.name: p.restarts for p in launcher.processes}
+    result = {"minutes": minutes, "frames": frames, "dropped_frames": dropped, "events": events,
+              "restarts": restarts, "segments": len(segments), "labels": len(labels),
+              "segments_without_label": len([s for s in seg_set if s not in lab_counts]),
+              "labels_without_segment": len([s for s in lab_counts if s not in seg_set]),
+              "segments_with_several_labels": len([s for s, n in lab_counts.items() if n > 1])}
+    log(json.dumps(result, indent=2))
+    return result

@@ -224,6 +224,9 @@ def add_bench_parser(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--model", type=Path, default=None)
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--soak-minutes", type=float, default=0.0,
+                   help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
+                   "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
     p.set_defaults(func=run_bench_cmd)
 
 
@@ -235,6 +238,15 @@ def run_bench_cmd(args: argparse.Namespace) -> int:
     if args.runs < 1 or args.seconds <= 0:
         raise UserError("--runs must be at least 1 and --seconds positive")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if args.soak_minutes > 0:
+        from carefulness_ros.bench import soak
+
+        result = soak(args.soak_minutes, args.model, log=lambda s: print(s, flush=True))
+        if args.json:
+            args.json.write_text(json.dumps(result, indent=2) + "\n")
+        ok = result["segments_without_label"] == result["labels_without_segment"] == 0 and \
+            result["segments_with_several_labels"] == 0
+        return 0 if ok else 1
     bags = find_bags(args.bags) if args.bags else []
     results = run_bench(args.runs, args.seconds, args.load_minutes, bags, args.workers, args.model, args.json,
                         log=lambda s: print(s, file=sys.stderr, flush=True))

@@ -16,7 +16,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "train", help="train the BiLSTM on bags (synthetic or your own recordings)",
         description="Extract V(t) segments from the bags with exactly the live nodes' stage code, match them to "
-        "annotated transports (a segment covering >= 50%% of a transport's span), and train the paper's BiLSTM "
+        "annotated transports (a segment covering >= 50% of a transport's span), and train the paper's BiLSTM "
         "(Adam, BCE, exponential LR decay, batch 30, early stopping with patience 5). Extracted sequences are "
         "cached, so retraining does not recompute optical flow.")
     p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")

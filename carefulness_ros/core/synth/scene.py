@@ -25,7 +25,13 @@ TABLE_Z = (0.30, 1.05)
 TABLE_X = (-0.75, 0.75)
 SHOULDER_Y = 1.18
 SHOULDER_Z = 1.12
+SHIFT = 4  # drawing with 1/16-pixel precision: sub-pixel motion must not jump by whole pixels
 NOISE_BANK = 16
+
+
+def _fixed(uv: np.ndarray) -> np.ndarray:
+    """Pixel coordinates as OpenCV fixed-point integers (SHIFT fractional bits)."""
+    return np.round(np.asarray(uv) * (1 << SHIFT)).astype(np.int32)
 
 
 def _rotation(pitch: float, yaw: float, roll: float) -> np.ndarray:
@@ -213,7 +219,7 @@ class Renderer:
                           [TABLE_X[1], TABLE_Y, TABLE_Z[1]], [TABLE_X[0], TABLE_Y, TABLE_Z[1]]])
         uv, _ = self.camera.project(table)
         top = tuple(int(c) for c in np.clip(np.array([120, 140, 160]) + rng.normal(0, 20, 3), 0, 255))
-        cv2.fillConvexPoly(img, np.round(uv).astype(np.int32), top, cv2.LINE_AA)
+        cv2.fillConvexPoly(img, _fixed(uv), top, cv2.LINE_AA, SHIFT)
         # a fixed, low-contrast texture (wood grain, wall paint) so the scene is not flat
         texture = cv2.GaussianBlur(rng.normal(0, 6, (HEIGHT, WIDTH)).astype(np.float32), (0, 0), 1.2)
         img = np.clip(img.astype(np.float32) + texture[..., None], 0, 255).astype(np.uint8)
@@ -224,34 +230,36 @@ class Renderer:
         uv, z = self.camera.project(c)
         if (z < 0.05).any():
             return
-        p = np.round(uv).astype(np.int32)
+        p = _fixed(uv)
         # corners are indexed by (x, y, z) sign bits: 4*x + 2*y + z
         faces = [((0, 2, 6, 4), 1.0), ((2, 3, 7, 6), 1.15), ((0, 1, 3, 2), 0.8), ((4, 5, 7, 6), 0.8)]
         base = np.asarray(box.color, np.float32)
         for idx, shade in faces:
             color = tuple(int(v) for v in np.clip(base * shade, 0, 255))
-            cv2.fillConvexPoly(img, p[list(idx)], color, cv2.LINE_AA)
+            cv2.fillConvexPoly(img, p[list(idx)], color, cv2.LINE_AA, SHIFT)
 
     def _limb(self, img: np.ndarray, a: np.ndarray, b: np.ndarray, width_m: float,
               color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(np.stack([a, b]))
         f = self.camera.focal_px
         w = max(2, round(f * width_m / float(z.mean())))
-        p0, p1 = tuple(int(x) for x in np.round(uv[0])), tuple(int(x) for x in np.round(uv[1]))
+        p = _fixed(uv)
+        p0, p1 = (int(p[0, 0]), int(p[0, 1])), (int(p[1, 0]), int(p[1, 1]))
         dark = tuple(int(c * 0.65) for c in color)
         light = tuple(int(min(255, c * 1.15)) for c in color)
-        cv2.line(img, p0, p1, dark, w, cv2.LINE_AA)
-        cv2.line(img, p0, p1, color, max(1, int(w * 0.7)), cv2.LINE_AA)
-        offset = (round(-w * 0.15), round(-w * 0.15))
-        cv2.line(img, (p0[0] + offset[0], p0[1] + offset[1]), (p1[0] + offset[0], p1[1] + offset[1]), light,
-                 max(1, int(w * 0.25)), cv2.LINE_AA)
+        cv2.line(img, p0, p1, dark, w, cv2.LINE_AA, SHIFT)
+        cv2.line(img, p0, p1, color, max(1, int(w * 0.7)), cv2.LINE_AA, SHIFT)
+        o = round(-w * 0.15 * (1 << SHIFT))
+        cv2.line(img, (p0[0] + o, p0[1] + o), (p1[0] + o, p1[1] + o), light, max(1, int(w * 0.25)), cv2.LINE_AA,
+                 SHIFT)
 
     def _blob(self, img: np.ndarray, center: np.ndarray, radius_m: float, color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(center[None])
-        r = max(2, round(self.camera.focal_px * radius_m / float(z[0])))
-        c = tuple(int(x) for x in np.round(uv[0]))
-        cv2.circle(img, c, r, tuple(int(v * 0.7) for v in color), -1, cv2.LINE_AA)
-        cv2.circle(img, (c[0] - r // 4, c[1] - r // 4), max(1, int(r * 0.75)), color, -1, cv2.LINE_AA)
+        r = max(2.0, self.camera.focal_px * radius_m / float(z[0])) * (1 << SHIFT)
+        c = _fixed(uv)[0]
+        cx, cy = int(c[0]), int(c[1])
+        cv2.circle(img, (cx, cy), round(r), tuple(int(v * 0.7) for v in color), -1, cv2.LINE_AA, SHIFT)
+        cv2.circle(img, (cx - round(r / 4), cy - round(r / 4)), round(r * 0.75), color, -1, cv2.LINE_AA, SHIFT)
 
     def _glass(self, img: np.ndarray, base: np.ndarray, full: bool) -> None:
         top = base + np.array([0.0, 0.11, 0.0])
@@ -280,7 +288,7 @@ class Renderer:
         r_sh = np.array([shift[0] + hw, SHOULDER_Y + shift[1], SHOULDER_Z + shift[2]])
         hips = [np.array([shift[0] + s * hw * 0.85, TABLE_Y - 0.02, SHOULDER_Z + 0.05]) for s in (1, -1)]
         uv, _ = self.camera.project(np.stack([l_sh, r_sh, *hips]))
-        cv2.fillConvexPoly(img, np.round(uv).astype(np.int32), self.shirt, cv2.LINE_AA)
+        cv2.fillConvexPoly(img, _fixed(uv), self.shirt, cv2.LINE_AA, SHIFT)
         self._blob(img, np.array([shift[0], SHOULDER_Y + 0.24 + shift[1], SHOULDER_Z + shift[2] + 0.02]), 0.085,
                    self.skin)
         other_sh = l_sh if side > 0 else r_sh

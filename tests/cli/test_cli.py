@@ -1,0 +1,53 @@
+"""The command line: helpful --help, usage errors for unknown options, one-line errors for bad inputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import cli
+
+COMMANDS = ["synth", "dataset", "import-video", "train", "evaluate", "replay", "record", "run", "demo", "echo",
+            "bench"]
+
+
+def test_every_command_has_help() -> None:
+    result = cli("--help")
+    assert result.returncode == 0
+    for command in COMMANDS:
+        assert command in result.stdout
+    for command in COMMANDS:
+        sub = cli(command, "--help")
+        assert sub.returncode == 0 and "usage: carefulness " + command in sub.stdout
+
+
+@pytest.mark.parametrize("args", [["evaluate", "x", "--frobnicate"], ["nonsense"], ["synth"],
+                                  ["synth", "out", "--fps", "-3"], ["import-video", "a.mp4", "b", "--annotations",
+                                                                    "/no/such.csv"]])
+def test_usage_errors_exit_2(args: list[str]) -> None:
+    result = cli(*args)
+    assert result.returncode == 2
+    assert "usage:" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_missing_model_is_one_clear_line(short_bag: Path, tmp_path: Path) -> None:
+    result = cli("evaluate", str(short_bag), "--model", str(tmp_path / "nope"))
+    assert result.returncode == 1
+    assert result.stderr.strip().count("\n") == 0
+    assert "nope.json is missing" in result.stderr
+
+
+def test_a_missing_bag_is_one_clear_line(tmp_path: Path, random_model: Path) -> None:
+    result = cli("evaluate", str(tmp_path / "nothing"), "--model", str(random_model))
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert "no such bag" in result.stderr
+
+
+def test_synth_writes_a_bag_and_its_csv(tmp_path: Path) -> None:
+    result = cli("synth", str(tmp_path / "s"), "--trials", "1", "--fps", "15", "--storage", "sqlite3")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "s" / "metadata.yaml").is_file()
+    assert (tmp_path / "s.csv").read_text().startswith("start_s,end_s,movement,label")
+    again = cli("synth", str(tmp_path / "s"), "--trials", "1")
+    assert again.returncode == 1 and "already exists" in again.stderr
