@@ -7,7 +7,6 @@ import math
 import os
 import statistics
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -43,25 +42,27 @@ class LiveRun:
 def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
              log: Callable[[str], None] = lambda s: None) -> LiveRun:
     """The multi-process graph on the live synthetic 30 fps stream; measured from this (separate) process."""
-    import rclpy
-    from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from carefulness_ros.io.images import stamp_ns
-    from carefulness_ros.ros import qos
-    from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
+    from carefulness_ros.ros.spin import spinning
 
     params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("flow.method", flow_method)],
                                                 "camera_source": [("fps", "30.0")]}
     if model is not None:
         params["classifier"] = [("model", str(model))]
     run = LiveRun()
-    context = rclpy.Context()
-    rclpy.init(args=["bench"], context=context)
-    node = Node("carefulness_bench", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    with spinning(lambda context: Node("carefulness_bench", context=context), ["bench"]) as node:
+        _live_run(node, run, seconds, params, log)
+    return run
+
+
+def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tuple[str, str]]],
+              log: Callable[[str], None]) -> None:
+    from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
+
+    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.ros import qos
+    from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
 
     def on_label(msg: Any) -> None:
         run.latencies_ms.append((node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6)
@@ -71,8 +72,6 @@ def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
         run.velocity_stamps.append(stamp_ns(msg.header))
 
     node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params), log=log)
     t0 = time.monotonic()
     launcher.start()
@@ -105,11 +104,6 @@ def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
         run.seconds = elapsed + (begin - warm)
     finally:
         launcher.stop()
-        executor.shutdown()
-        spinner.join(timeout=2)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return run
 
 
 def lost_samples(stamps: list[int], rate_hz: float = 15.0) -> int:
@@ -291,27 +285,32 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
     Faults: 2 % of frames dropped at random, a 1.5 s camera gap, a backwards stamp jump of 5 s (a looping
     bag), a forward jump of 3 s, and kill -9 of optical_flow and of velocity (restarted by the launcher).
     """
+    from rclpy.node import Node
+
+    from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
+    from carefulness_ros.ros.spin import spinning
+
+    params = {"classifier": [("model", str(model))]} if model else {}
+    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), log=lambda s: None)
+    with spinning(lambda context: Node("carefulness_soak", context=context), ["soak"]) as node:
+        counts = _soak(node, launcher, minutes, seed)
+    restarts = {p.name: p.restarts for p in launcher.processes}
+    result = {"minutes": minutes, "restarts": restarts, **counts}
+    log(json.dumps(result, indent=2))
+    return result
+
+
+def _soak(node: Any, launcher: Any, minutes: float, seed: int) -> dict[str, Any]:
     import signal
 
-    import rclpy
     from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
     from sensor_msgs.msg import Image
 
     from carefulness_ros.core.synth.session import SessionRenderer, plan_session, scenario_sessions
     from carefulness_ros.io.images import stamp_ns
     from carefulness_ros.ros import qos
     from carefulness_ros.ros.convert import to_time
-    from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
 
-    params = {"classifier": [("model", str(model))]} if model else {}
-    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), log=lambda s: None)
-    context = rclpy.Context()
-    rclpy.init(args=["soak"], context=context)
-    node = Node("carefulness_soak", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     segments: list[int] = []
     labels: list[int] = []
     def keep(into: list[int]) -> Callable[[Any], None]:
@@ -320,8 +319,6 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
     node.create_subscription(MotionSegment, "carefulness/segments", keep(segments), qos.STAGE)
     node.create_subscription(CarefulnessLabel, "carefulness/labels", keep(labels), qos.LABELS)
     pub = node.create_publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     rng = np.random.default_rng(seed)
     events: list[str] = []
     frames = dropped = 0
@@ -353,7 +350,7 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
                     events.append(f"{now - start:.0f} s: {what}")
                     if what.startswith("kill"):
                         victim = next(p for p in launcher.processes if p.name == what.split()[1])
-                        os.kill(victim.process.pid, signal.SIGKILL)  # type: ignore[union-attr]
+                        os.kill(victim.process.pid, signal.SIGKILL)
                     elif what.startswith("camera gap"):
                         gap_until = now + 1.5
                     elif "-5" in what:
@@ -377,16 +374,8 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
         time.sleep(3.0)  # let the last labels arrive
     finally:
         launcher.stop()
-        executor.shutdown()
-        spinner.join(timeout=2)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
     seg_set, lab_counts = set(segments), {s: labels.count(s) for s in set(labels)}
-    restarts = {p.name: p.restarts for p in launcher.processes}
-    result = {"minutes": minutes, "frames": frames, "dropped_frames": dropped, "events": events,
-              "restarts": restarts, "segments": len(segments), "labels": len(labels),
-              "segments_without_label": len([s for s in seg_set if s not in lab_counts]),
-              "labels_without_segment": len([s for s in lab_counts if s not in seg_set]),
-              "segments_with_several_labels": len([s for s, n in lab_counts.items() if n > 1])}
-    log(json.dumps(result, indent=2))
-    return result
+    return {"frames": frames, "dropped_frames": dropped, "events": events, "segments": len(segments),
+            "labels": len(labels), "segments_without_label": len([s for s in seg_set if s not in lab_counts]),
+            "labels_without_segment": len([s for s in lab_counts if s not in seg_set]),
+            "segments_with_several_labels": len([s for s, n in lab_counts.items() if n > 1])}

@@ -110,11 +110,9 @@ def run_demo(args: argparse.Namespace) -> int:
     import threading
     import time
 
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
     from carefulness_ros.ros.echo import DemoMonitor
     from carefulness_ros.ros.launcher import ALL_NODES, Launcher
+    from carefulness_ros.ros.spin import spinning
 
     _default_isolation()
     node_params = {"camera_source": [("source", "synthetic"), ("scenario", args.scenario), ("seed", str(args.seed))]}
@@ -127,27 +125,19 @@ def run_demo(args: argparse.Namespace) -> int:
                         and "ERROR" not in line else print(line, flush=True))
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
-    rclpy.init(args=["demo", *(["--ros-args", "-r", f"__ns:={options.namespace}"] if options.namespace else [])],
-               context=context)
-    executor = SingleThreadedExecutor(context=context)
-    monitor = DemoMonitor(context=context)
-    executor.add_node(monitor)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    argv = ["demo", *(["--ros-args", "-r", f"__ns:={options.namespace}"] if options.namespace else [])]
     try:
-        launcher.start()
-        deadline = None if args.duration is None else time.monotonic() + args.duration
-        while not stop.is_set() and not launcher.wait(0.1):
-            if deadline is not None and time.monotonic() >= deadline:
-                break
+        with spinning(lambda context: DemoMonitor(context=context), argv) as monitor:
+            try:
+                launcher.start()
+                deadline = None if args.duration is None else time.monotonic() + args.duration
+                while not stop.is_set() and not launcher.wait(0.1):
+                    if deadline is not None and time.monotonic() >= deadline:
+                        break
+            finally:
+                launcher.stop()
+                summary = monitor.finish()  # type: ignore[attr-defined]
     finally:
-        launcher.stop()
-        summary = monitor.finish()
-        executor.shutdown()
-        spinner.join(timeout=2)
-        monitor.destroy_node()
-        rclpy.try_shutdown(context=context)
         for s, h in previous.items():
             signal.signal(s, h)
     if launcher.failed:

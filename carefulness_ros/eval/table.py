@@ -54,7 +54,7 @@ def format_table(results: dict[str, Any]) -> str:
                          f"rank-test p = {'-' if p is None else f'{p:.2g}'}")
     present = [s for s in results.get("per_scenario", {}) if s in PAPER]
     if present:
-        lines += ["", "paper (online, Table/Sec. 4):"]
+        lines += ["", "the paper (online, Lastrico et al. Sec. 4):"]
         for s in present:
             p = PAPER[s]
             lines.append(f"  {s:<16} F1(NC) {100 * p['f1']:.1f}%  other movements NC {100 * p['other_nc']:.1f}%  "

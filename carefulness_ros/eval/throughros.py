@@ -2,27 +2,26 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
-from rclpy.executors import SingleThreadedExecutor
 
 from carefulness_ros.eval.offline import BagOutcome
 from carefulness_ros.eval.results import LabelledSegment
 from carefulness_ros.io.annotations import read_csv
-from carefulness_ros.io.bags import COMPRESSED, choose_image_topic, open_reader, read_annotations
+from carefulness_ros.io.bags import COMPRESSED, ReadReport, choose_image_topic, open_reader, read_annotations
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.images import stamp_ns, time_ns
 from carefulness_ros.io.typestore import typestore
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
 from carefulness_ros.ros.replay import BagPlayer
+from carefulness_ros.ros.spin import spinning
 
 GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments")
 READY_TIMEOUT_S = 30.0
@@ -41,6 +40,15 @@ def _first_stamp(bag: Path, topic: str) -> int:
     raise BagError(f"{bag}: the image topic {topic} has no messages")
 
 
+@dataclass
+class _Recording:
+    """What the evaluating process sees of the graph."""
+
+    published: dict[int, float] = field(default_factory=dict)  # frame header stamp -> publication time
+    labels: list[tuple[Any, float]] = field(default_factory=list)  # (label, arrival time)
+    segments: dict[int, np.ndarray] = field(default_factory=dict)  # segment header stamp -> V(t)
+
+
 def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None, annotations: Path | None = None,
                          rate: float = 1.0, log: Callable[[str], None] | None = None,
                          flow_method: str | None = None) -> BagOutcome:
@@ -53,7 +61,6 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
         reader.close()
     first = _first_stamp(bag, image_topic)
     compressed = image_type == COMPRESSED
-    target = "camera/image_raw/compressed" if compressed else "camera/image_raw"
     params: dict[str, list[tuple[str, str]]] = {
         "optical_flow": [("image_transport", "compressed" if compressed else "raw")]}
     if model is not None:
@@ -62,28 +69,36 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
         params["optical_flow"].append(("flow.method", flow_method))
     launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), restart=False,
                         log=log or (lambda line: None))
+    rec = _Recording()
     store = typestore()
-    published: dict[int, float] = {}  # header stamp of each frame -> when it was published
 
     def on_published(msgtype: str, raw: bytes, wall: float) -> None:
-        published[stamp_ns(store.deserialize_cdr(raw, msgtype).header)] = wall
+        rec.published[stamp_ns(store.deserialize_cdr(raw, msgtype).header)] = wall
 
-    labels: list[tuple[Any, float]] = []
-    segments: dict[int, np.ndarray] = {}
-    context = rclpy.Context()
-    rclpy.init(args=["evaluate"], context=context)
-    executor = SingleThreadedExecutor(context=context)
-    player = BagPlayer(bag, topics=[image_topic], rate=rate, remap={image_topic: target},
-                       on_published=on_published, context=context)
-    label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels",
-                                           lambda m: labels.append((m, time.monotonic())), qos.LABELS)
+    def make_player(context: Any) -> BagPlayer:
+        target = "camera/image_raw/compressed" if compressed else "camera/image_raw"
+        return BagPlayer(bag, topics=[image_topic], rate=rate, remap={image_topic: target},
+                         on_published=on_published, context=context)
+
+    with spinning(make_player, ["evaluate"]) as player:
+        report = _play(player, launcher, image_topic, rec)  # type: ignore[arg-type]
+    if annotations is not None:
+        truth = read_csv(annotations, first)
+    return BagOutcome(bag, _labelled(rec, bag), truth, first, None, summary=report.summary(),
+                      partial=report.partial)
+
+
+def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recording) -> ReadReport:
+    """Start the graph, wait until every link is matched, play the bag, wait for the last labels."""
+
+    def on_label(msg: Any) -> None:
+        rec.labels.append((msg, time.monotonic()))
+
     def on_segment(msg: Any) -> None:
-        segments[stamp_ns(msg.header)] = np.asarray(msg.speed, np.float32)
+        rec.segments[stamp_ns(msg.header)] = np.asarray(msg.speed, np.float32)
 
+    label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
     player.create_subscription(MotionSegment, "carefulness/segments", on_segment, qos.STAGE)
-    executor.add_node(player)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     try:
         launcher.start()
         deadline = time.monotonic() + READY_TIMEOUT_S
@@ -96,27 +111,23 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
             time.sleep(0.05)
         player.start()
         player.finished.wait()
-        count, quiet_since = len(labels), time.monotonic()
+        count, quiet_since = len(rec.labels), time.monotonic()
         while time.monotonic() - quiet_since < SETTLE_S:
             time.sleep(0.1)
-            if len(labels) != count:
-                count, quiet_since = len(labels), time.monotonic()
-        report = player.report
+            if len(rec.labels) != count:
+                count, quiet_since = len(rec.labels), time.monotonic()
+        return player.report
     finally:
         launcher.stop()
-        executor.shutdown()
-        spinner.join(timeout=2)
-        player.close()
-        player.destroy_node()
-        rclpy.try_shutdown(context=context)
+
+
+def _labelled(rec: _Recording, bag: Path) -> list[LabelledSegment]:
     out = []
-    for msg, arrived in labels:
+    for msg, arrived in rec.labels:
         key = stamp_ns(msg.header)
-        ended = published.get(key)
+        ended = rec.published.get(key)
         out.append(LabelledSegment(str(bag), time_ns(msg.segment_start), time_ns(msg.segment_end),
                                    "C" if msg.label == CarefulnessLabel.CAREFUL else "NC", float(msg.p_careful),
                                    (arrived - ended) * 1e3 if ended is not None else float("nan"),
-                                   segments.get(key, np.zeros(1, np.float32))))
-    if annotations is not None:
-        truth = read_csv(annotations, first)
-    return BagOutcome(bag, out, truth, first, None, summary=report.summary(), partial=report.partial)
+                                   rec.segments.get(key, np.zeros(1, np.float32))))
+    return out

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 import rclpy
+from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -50,3 +53,28 @@ def main_for(factory: Callable[[], Node]) -> Callable[[], None]:
         sys.exit(run_nodes([factory]))
 
     return main
+
+
+@contextmanager
+def spinning(node_factory: Callable[[Context], Node], args: Sequence[str] = ("carefulness",)) -> Iterator[Node]:
+    """A node in a private context, spun by a background thread; torn down in the order rclpy needs.
+
+    For commands that watch the graph from their own process (demo, bench, evaluate --through-ros).
+    """
+    context = Context()
+    rclpy.init(args=list(args), context=context)
+    executor = SingleThreadedExecutor(context=context)
+    node = node_factory(context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, name=f"spin {node.get_name()}", daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        executor.shutdown()
+        thread.join(timeout=2.0)  # joined before shutdown, or the process aborts at exit
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
