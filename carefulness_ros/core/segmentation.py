@@ -93,10 +93,6 @@ class Segmenter:
         self._suppressed = self.config.wait_for_rest  # until V falls below tau
         self._sequence = 0
 
-    @property
-    def in_movement(self) -> bool:
-        return self._open is not None
-
     def update(self, stamp_ns: int, speed: float) -> Segment | None:
         """Feed one sample; returns a segment when this sample ends a long-enough movement."""
         c = self.config

@@ -13,7 +13,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.annotations import Annotation, kind_code, kind_name, label_code, label_name
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.images import stamp_ns, time_ns
 from carefulness_ros.io.typestore import msgtype, typestore
@@ -23,8 +23,6 @@ COMPRESSED = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ANNOTATION = "carefulness_msgs/msg/MovementAnnotation"
 IMAGE_TYPES = (IMAGE, COMPRESSED)
-KIND_NAMES = ("transport", "reach", "return", "other")
-LABEL_NAMES = ("", "C", "NC")
 
 
 @dataclass
@@ -167,9 +165,7 @@ def read_annotations(reader: AnyReader) -> list[Annotation]:
     out = []
     for connection, _, raw in reader.messages(connections=connections):
         m: Any = reader.deserialize(raw, connection.msgtype)
-        out.append(Annotation(time_ns(m.start), time_ns(m.end),
-                              KIND_NAMES[m.kind] if m.kind < len(KIND_NAMES) else "other",
-                              LABEL_NAMES[m.label] if m.label < len(LABEL_NAMES) else "",
+        out.append(Annotation(time_ns(m.start), time_ns(m.end), kind_name(m.kind), label_name(m.label),
                               m.subject_id, m.scenario))
     return sorted(out, key=lambda a: a.start_ns)
 
@@ -245,8 +241,7 @@ class BagWriter:
         self._write("info", ns, msg)
 
     def write_annotation(self, a: Annotation) -> None:
-        kind = KIND_NAMES.index(a.kind) if a.kind in KIND_NAMES else 3
         msg = msgtype(ANNOTATION)(header=_header(a.end_ns, self.frame_id), start=_time(a.start_ns),
-                                  end=_time(a.end_ns), kind=kind, label=LABEL_NAMES.index(a.label),
+                                  end=_time(a.end_ns), kind=kind_code(a.kind), label=label_code(a.label),
                                   subject_id=a.subject, scenario=a.scenario)
         self._write("gt", a.end_ns, msg)

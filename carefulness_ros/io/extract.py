@@ -24,8 +24,6 @@ from carefulness_ros.io.errors import BagError, ImageError
 from carefulness_ros.io.images import message_to_gray
 
 CACHE_VERSION = "3"
-KINDS = ("transport", "reach", "return", "other")
-LABELS = ("", "C", "NC")
 
 
 @dataclass

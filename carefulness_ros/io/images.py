@@ -97,10 +97,3 @@ def compressed_to_gray(msg: Any) -> np.ndarray:
 def message_to_gray(msg: Any) -> np.ndarray:
     """Image or CompressedImage, whichever `msg` is."""
     return compressed_to_gray(msg) if hasattr(msg, "format") else image_to_gray(msg)
-
-
-def gray_to_display(gray: np.ndarray) -> np.ndarray:
-    """uint16 gray to uint8 for the flow stage; uint8 passes through."""
-    if gray.dtype == np.uint16:
-        return cv2.convertScaleAbs(gray, alpha=255.0 / 65535.0)
-    return gray

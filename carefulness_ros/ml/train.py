@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import random
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -188,6 +188,3 @@ def evaluate_samples(module: CarefulnessBiLSTM, norm: Normalization, samples: Se
     return {"sequences": len(samples), "confusion": confusion.as_dict(), **confusion.scores("NC"),
             "per_class": {"C": confusion.scores("C"), "NC": confusion.scores("NC")}}
 
-
-def describe(config: TrainConfig) -> dict[str, object]:
-    return asdict(config)

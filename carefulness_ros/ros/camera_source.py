@@ -12,16 +12,13 @@ from carefulness_msgs.msg import MovementAnnotation
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
+from carefulness_ros.core.annotations import kind_code, label_code
 from carefulness_ros.core.synth.scene import SCENARIOS
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import to_time
 from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import declare
 from carefulness_ros.ros.spin import StartupError, main_for
-
-KIND = {"transport": MovementAnnotation.KIND_TRANSPORT, "reach": MovementAnnotation.KIND_REACH,
-        "return": MovementAnnotation.KIND_RETURN}
-LABEL = {"C": MovementAnnotation.LABEL_CAREFUL, "NC": MovementAnnotation.LABEL_NOT_CAREFUL}
 
 
 class CameraSourceNode(Node):
@@ -95,8 +92,7 @@ class CameraSourceNode(Node):
 
     def _publish_annotation(self, kind: str, label: str, start_ns: int, end_ns: int, subject: str,
                             scenario: str) -> None:
-        msg = MovementAnnotation(kind=KIND.get(kind, MovementAnnotation.KIND_OTHER),
-                                 label=LABEL.get(label, MovementAnnotation.LABEL_NONE), subject_id=subject,
+        msg = MovementAnnotation(kind=kind_code(kind), label=label_code(label), subject_id=subject,
                                  scenario=scenario)
         msg.header.stamp = to_time(end_ns)
         msg.start, msg.end = to_time(start_ns), to_time(end_ns)

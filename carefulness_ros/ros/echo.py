@@ -11,14 +11,10 @@ import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MovementAnnotation
 from rclpy.node import Node
 
-from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.annotations import Annotation, kind_name, label_name
 from carefulness_ros.core.evaluation import coverage
 from carefulness_ros.io.images import stamp_ns, time_ns
 from carefulness_ros.ros import qos
-
-KINDS = {MovementAnnotation.KIND_TRANSPORT: "transport", MovementAnnotation.KIND_REACH: "reach",
-         MovementAnnotation.KIND_RETURN: "return"}
-GT_LABELS = {MovementAnnotation.LABEL_CAREFUL: "C", MovementAnnotation.LABEL_NOT_CAREFUL: "NC"}
 
 
 @dataclass(frozen=True)
@@ -106,8 +102,8 @@ class DemoMonitor(Node):
         self.summary.latencies_ms.append(r.latency_ms)
 
     def _on_truth(self, msg: MovementAnnotation) -> None:
-        a = Annotation(time_ns(msg.start), time_ns(msg.end), KINDS.get(msg.kind, "other"),
-                       GT_LABELS.get(msg.label, ""), msg.subject_id, msg.scenario)
+        a = Annotation(time_ns(msg.start), time_ns(msg.end), kind_name(msg.kind), label_name(msg.label),
+                       msg.subject_id, msg.scenario)
         self.truth.append(a)
         if a.is_transport:
             self.summary.transports += 1

@@ -62,3 +62,12 @@ def test_constants_agree() -> None:
     ours = msgtype("carefulness_msgs/msg/CarefulnessLabel")
     assert ours.CAREFUL == carefulness_msgs.CarefulnessLabel.CAREFUL
     assert ours.NOT_CAREFUL == carefulness_msgs.CarefulnessLabel.NOT_CAREFUL
+
+
+def test_annotation_codes_are_the_message_constants() -> None:
+    from carefulness_ros.core.annotations import kind_code, label_code
+
+    a = carefulness_msgs.MovementAnnotation
+    assert [kind_code(k) for k in ("transport", "reach", "return", "other")] == [
+        a.KIND_TRANSPORT, a.KIND_REACH, a.KIND_RETURN, a.KIND_OTHER]
+    assert [label_code(x) for x in ("", "C", "NC")] == [a.LABEL_NONE, a.LABEL_CAREFUL, a.LABEL_NOT_CAREFUL]
