@@ -228,3 +228,35 @@ def test_recorder_writes_the_pipeline_topics_to_mcap(tmp_path: Path) -> None:
     finally:
         reader.close()
     assert [m.sequence for m in msgs] == [0, 1, 2, 3, 4]
+
+
+def test_camera_source_plays_a_bag_with_its_ground_truth(short_bag: Path) -> None:
+    from carefulness_msgs.msg import MovementAnnotation
+
+    from carefulness_ros.ros.camera_source import CameraSourceNode
+
+    args = ["test", "--ros-args", "-p", "source:=bag", "-p", f"bag:={short_bag}", "-p", "rate:=8.0"]
+    with ros(args) as h:
+        images = h.collect(Image, "camera/image_raw", qos.CAMERA_IN, wait=False)
+        truth = h.collect(MovementAnnotation, "ground_truth/movements", qos.LABELS, wait=False)
+        h.add(CameraSourceNode(context=h.context))
+        assert h.spin_until(lambda: len(truth) >= 6, 30.0)  # two trials at 8x real time
+        assert len(images) > 10
+        stamps = [stamp_ns_of(m) for m in images]
+        assert stamps == sorted(stamps)
+        assert {m.kind for m in truth} >= {MovementAnnotation.KIND_TRANSPORT, MovementAnnotation.KIND_REACH}
+
+
+def test_camera_source_streams_the_synthetic_eye_live() -> None:
+    from carefulness_ros.ros.camera_source import CameraSourceNode
+
+    with ros(["test", "--ros-args", "-p", "fps:=30.0"]) as h:
+        images = h.collect(Image, "camera/image_raw", qos.CAMERA_IN, wait=False)
+        h.add(CameraSourceNode(context=h.context))
+        assert h.spin_until(lambda: len(images) >= 10, 10.0)
+        m = images[-1]
+        assert (m.width, m.height, m.encoding) == (320, 240, "bgr8") and len(m.data) == 320 * 240 * 3
+
+
+def stamp_ns_of(msg) -> int:
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
