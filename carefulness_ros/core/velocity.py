@@ -79,10 +79,11 @@ class VelocityStage:
         if self._kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
         if c.min_component_area > 1 and mask.any():
-            _count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            small = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] < c.min_component_area) + 1
-            if small.size:
-                mask[np.isin(labels, small)] = 0
+            _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            keep = stats[:, cv2.CC_STAT_AREA] >= c.min_component_area
+            keep[0] = False  # the background
+            if not keep[1:].all():
+                mask = keep.view(np.uint8)[labels]  # one lookup per pixel instead of a set test
         return mask
 
     def update(self, stamp_ns: int, flow: np.ndarray, dt_s: float) -> VelocitySample:
