@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
 
-from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.io.images import time_ns
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.launcher import ALL_NODES, GraphOptions, Launcher
 from tests.conftest import cli
@@ -67,8 +67,7 @@ def test_a_killed_node_is_restarted_and_labels_resume(random_model: Path, victim
             assert h.spin_until(lambda: len(velocity) > before + 15, 8.0)  # the 15 Hz series is back
             first_after = len(labels)
             assert h.spin_until(lambda: len(labels) > first_after, 30.0), "no label after the restart"
-            late = [m for m in labels[first_after:]]
-            for m in late:  # the interrupted movement is dropped, never merged with the next
+            for m in labels[first_after:]:  # the interrupted movement is dropped, never merged with the next
                 assert not (time_ns(m.segment_start) < killed_at < time_ns(m.segment_end))
         finally:
             launcher.stop()
@@ -100,4 +99,20 @@ def test_a_node_that_cannot_start_stops_the_graph_with_a_reason(tmp_path: Path) 
     assert result.returncode == 1
     assert "nope.json is missing" in result.stdout + result.stderr
     assert "classifier could not start" in result.stdout + result.stderr
-    _ = stamp_ns
+
+
+def test_nodes_do_not_outlive_a_killed_launcher(random_model: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "carefulness_ros.cli", "run", "--model", str(random_model)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
+    deadline = time.monotonic() + 30
+    children: list[str] = []
+    while len(children) < 4 and time.monotonic() < deadline:
+        children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        time.sleep(0.1)  # polling the process table with a deadline
+    assert len(children) == 4
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 5
+    while any(Path(f"/proc/{pid}").exists() for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(Path(f"/proc/{pid}").exists() for pid in children)
