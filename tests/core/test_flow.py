@@ -94,3 +94,20 @@ def test_dis_method_measures_the_same_speed() -> None:
         if sample is not None:
             speeds.append(velocity.update(sample.stamp_ns, sample.flow, sample.dt_s).speed)
     assert np.median(speeds) == pytest.approx(60.0, rel=0.1)
+
+
+def test_a_frame_rate_change_mid_stream_keeps_the_15_hz_series() -> None:
+    stage = OpticalFlowStage()
+    img = textured(320, 240)
+    stamps, t = [], 0.0
+    for fps, seconds in ((30.0, 2.0), (60.0, 2.0), (25.0, 2.0), (15.0, 2.0)):
+        end = t + seconds
+        while t < end - 1e-9:
+            sample = stage.update(round(t * NS), img)
+            if sample is not None:
+                stamps.append(sample.stamp_ns)
+                # at least one camera period, never across more than two feature periods
+                assert 1 / 60 - 1e-6 <= sample.dt_s <= 2.1 / 15
+            t += 1.0 / fps
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / NS)
+    assert rate == pytest.approx(15.0, rel=0.1)

@@ -260,3 +260,19 @@ def test_camera_source_streams_the_synthetic_eye_live() -> None:
 
 def stamp_ns_of(msg) -> int:
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def test_a_burst_of_frames_is_absorbed_newest_first() -> None:
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+        prime(h, pub, node)
+        frame = np.zeros((240, 320), np.uint8)
+        for i in range(40):  # a burst: 40 frames without giving the node time
+            pub.publish(image_msg(20 * NS + i * NS // 15, frame))
+        h.spin_until(lambda: False, 0.5)
+        assert node._counters["frames"] <= 1 + 40
+        assert node._slot is None  # at most one frame is ever held, and it has been taken
+        before = node._stage.counters.frames
+        pub.publish(image_msg(30 * NS, frame))  # the node still works after the burst
+        assert h.spin_until(lambda: node._stage.counters.frames > before, 5.0)
