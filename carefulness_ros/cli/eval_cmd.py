@@ -85,6 +85,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     classifier = CarefulnessClassifier(args.model)
+    trained_on = classifier.model.card.get("features", {}).get("flow_method", "farneback")
+    if trained_on != args.flow_method:
+        print(f"carefulness evaluate: warning: the model was trained on {trained_on} flow, evaluating with "
+              f"{args.flow_method}; expect poor labels (train one with --flow-method {args.flow_method})",
+              file=sys.stderr)
     interrupted = False
     outcomes: list[BagOutcome] = []
     try:

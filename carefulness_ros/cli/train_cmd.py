@@ -30,6 +30,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
     p.add_argument("--workers", type=int, default=2, help="processes for extraction (default 2)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
+                   help="optical flow the model is trained on; run and evaluate it with the same method")
     p.set_defaults(func=run)
 
 
@@ -44,8 +46,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--epochs must be at least 1")
     torch.set_num_threads(1)
     bags = find_bags(args.inputs)
-    outcomes = extract_many(bags, topic=args.image_topic, annotations=args.annotations, workers=args.workers,
-                            use_cache=not args.no_cache, desc="extract")
+    from carefulness_ros.core.flow import FlowConfig
+    from carefulness_ros.core.pipeline import PipelineConfig
+
+    config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
+    outcomes = extract_many(bags, config, topic=args.image_topic, annotations=args.annotations,
+                            workers=args.workers, use_cache=not args.no_cache, desc="extract")
     failed = [o for o in outcomes if o.features is None]
     for o in failed:
         print(f"carefulness train: {o.error}", file=sys.stderr)
@@ -61,15 +67,15 @@ def run(args: argparse.Namespace) -> int:
     if not samples:
         raise UserError("no annotated transport matched a segment; check the annotations (or the bag's "
                         "ground-truth topic) and that the camera sees the movements")
-    config = TrainConfig(epochs=args.epochs, seed=args.seed, split=args.split)
+    train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=args.split)
     try:
-        train_set, val_set, test_set = split_samples(samples, config)
+        train_set, val_set, test_set = split_samples(samples, train_config)
     except ValueError as err:
         raise UserError(str(err)) from err
     counts = {name: {lab: sum(s.label == lab for s in part) for lab in ("C", "NC")}
               for name, part in (("train", train_set), ("validation", val_set), ("test", test_set))}
     print("split:", json.dumps(counts))
-    result = train(train_set, val_set, test_set, config)
+    result = train(train_set, val_set, test_set, train_config)
     extra = {
         "description": "BiLSTM (32 units per direction) over tangential velocity V(t) at 15 Hz",
         "training_data": {"bags": [b.name for b in bags], "sequences": counts,
@@ -77,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
                                        "validation": sorted({s.subject for s in val_set}),
                                        "test": sorted({s.subject for s in test_set})},
                           "matching": asdict(stats)},
-        "training": {**asdict(config), "best_epoch": result.best_epoch, "epochs_run": len(result.history)},
+        "training": {**asdict(train_config), "best_epoch": result.best_epoch, "epochs_run": len(result.history)},
+        "features": {"flow_method": args.flow_method, "feature_rate_hz": config.flow.feature_rate_hz,
+                     "image_size": [config.flow.width, config.flow.height]},
         "metrics": {"test": result.test, "final_epoch": result.history[-1]},
         "command": "carefulness train " + " ".join(sys.argv[2:]),
     }
