@@ -37,6 +37,8 @@ class LiveRun:
     cpu_by_node: dict[str, float] = field(default_factory=dict)
     rss_mb: dict[str, list[float]] = field(default_factory=dict)
     seconds: float = 0.0
+    window_s: float = 0.0  # the measured window, after warm-up
+    flow_counters: dict[str, int] = field(default_factory=dict)  # optical_flow's /diagnostics counters
 
 
 def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
@@ -72,6 +74,17 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         run.velocity_stamps.append(stamp_ns(msg.header))
 
     node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
+
+    def on_diagnostics(msg: Any) -> None:
+        for status in msg.status:
+            for part in ("optical flow", "camera source"):
+                if part in status.name:
+                    counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
+                    run.flow_counters.update({f"{part}:{k}": v for k, v in counters.items()})
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params), log=log)
     t0 = time.monotonic()
     launcher.start()
@@ -89,6 +102,7 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         warm = time.monotonic()
         time.sleep(min(10.0, seconds / 4))  # warm-up excluded from CPU accounting
         start = {n: _proc_times(pid) for n, pid in pids.items()}
+        counters_at_start = dict(run.flow_counters)
         run.velocity_stamps.clear()
         begin = time.monotonic()
         samples = 0
@@ -101,7 +115,10 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         end = {n: _proc_times(pid) for n, pid in pids.items()}
         run.cpu_by_node = {n: (end[n][0] - start[n][0]) / elapsed for n in pids}
         run.cpu_fraction = sum(v for n, v in run.cpu_by_node.items() if n in PIPELINE)
+        # counters over the measured window only (diagnostics carry totals since start)
+        run.flow_counters = {k: v - counters_at_start.get(k, 0) for k, v in run.flow_counters.items()}
         run.seconds = elapsed + (begin - warm)
+        run.window_s = elapsed
     finally:
         launcher.stop()
 
@@ -227,10 +244,15 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
         load = live_run(load_minutes * 60, model)
         rss = {n: v for n, v in load.rss_mb.items()}
         growth = {n: (v[-1] - v[len(v) // 4]) for n, v in rss.items() if len(v) > 4}
+        flow = load.flow_counters
         results["live_load"] = {"seconds": load.seconds, "cpu_of_one_core_pipeline": load.cpu_fraction,
                                 "cpu_by_node": load.cpu_by_node,
                                 "velocity_samples": len(load.velocity_stamps),
                                 "lost_15hz_samples": lost_samples(load.velocity_stamps),
+                                "camera_frames_published": flow.get("camera source:published"),
+                                "camera_frames_expected": round(load.window_s * 30),
+                                "flow_node_frames_received": flow.get("optical flow:frames"),
+                                "flow_node_dropped_superseded": flow.get("optical flow:dropped_superseded"),
                                 "rss_mb_last": {n: v[-1] for n, v in rss.items()},
                                 "rss_growth_mb_after_warmup": growth}
     if bags:
@@ -262,7 +284,10 @@ def format_bench(r: dict[str, Any]) -> str:
         rows += [("live load: CPU of one core, pipeline", f(100 * load["cpu_of_one_core_pipeline"], ".0f") + "%",
                   "<= 60%", ", ".join(f"{k} {100 * v:.0f}%" for k, v in load["cpu_by_node"].items())),
                  ("live load: lost 15 Hz samples", str(load["lost_15hz_samples"]), "0",
-                  f"of {load['velocity_samples']} in {load['seconds'] / 60:.1f} min"),
+                  f"of {load['velocity_samples']} in {load['seconds'] / 60:.1f} min; camera published "
+                  f"{load.get('camera_frames_published')}/{load.get('camera_frames_expected')} frames, flow node "
+                  f"received {load.get('flow_node_frames_received')}, dropped "
+                  f"{load.get('flow_node_dropped_superseded')}"),
                  ("live load: RSS growth after warm-up [MB]",
                   f(max(load["rss_growth_mb_after_warmup"].values(), default=0.0)), "flat",
                   ", ".join(f"{k} {v:.0f}" for k, v in load["rss_mb_last"].items()) + " MB at the end")]

@@ -204,8 +204,9 @@ class Renderer:
         self.tint = np.asarray(tint, dtype=np.float32)
         self._rng = rng
         # a bank of seeded noise frames, picked by frame time: deterministic, and cheap per frame
-        self._noise = np.round(rng.normal(0.0, noise_sigma, (NOISE_BANK, HEIGHT, WIDTH, 3))).astype(np.float32) \
-            if noise_sigma > 0 else None
+        # int8 holds these rounded values exactly (|noise| <= 127 is > 30 sigma) in a quarter of float32's memory
+        self._noise = np.clip(np.round(rng.normal(0.0, noise_sigma, (NOISE_BANK, HEIGHT, WIDTH, 3))), -127,
+                              127).astype(np.int8) if noise_sigma > 0 else None
         self._background = self._draw_background(rng)
         self._fixed = [b for b in layout.boxes if not b.occluder]
         self._occluders = [b for b in layout.boxes if b.occluder]
