@@ -64,7 +64,7 @@ def ros_args(options: GraphOptions, node: str) -> list[str]:
 
 
 class Launcher:
-    """Supervises the node processes; `stop()` ends them all (SIGINT, then SIGKILL after a timeout)."""
+    """Supervises the node processes; `stop()` ends them all (SIGTERM, then SIGKILL after a timeout)."""
 
     def __init__(self, options: GraphOptions, log: Callable[[str], None] | None = None,
                  restart: bool = True, env: dict[str, str] | None = None) -> None:
@@ -136,8 +136,10 @@ class Launcher:
             self._stopping.set()
             live = [p.process for p in self._procs if p.process is not None and p.process.poll() is None]
             for proc in live:
+                # SIGTERM, not SIGINT: a node started from a script's background job inherits SIGINT ignored,
+                # and rclpy shuts down just as cleanly on SIGTERM
                 with contextlib.suppress(ProcessLookupError):
-                    proc.send_signal(signal.SIGINT)
+                    proc.send_signal(signal.SIGTERM)
             deadline = time.monotonic() + STOP_TIMEOUT_S
             for proc in live:
                 try:

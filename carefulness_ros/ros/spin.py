@@ -33,8 +33,15 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (StartupError, CoreError, ValueError) as err:
+        if not rclpy.ok():
+            return 0  # a callback cut short by shutdown, not a startup problem
         print(f"carefulness: {err}", file=sys.stderr)
         return 1
+    except Exception:
+        # SIGTERM/SIGINT shut the context down from the signal handler; a callback that was publishing at
+        # that moment fails with "context invalid". That is the shutdown, not an error; anything else is.
+        if rclpy.ok():
+            raise
     finally:
         executor.shutdown()
         for node in reversed(nodes):

@@ -116,7 +116,9 @@ def test_ctrl_c_reports_what_was_computed(short_bag: Path, tmp_path: Path, rando
     proc = subprocess.Popen([sys.executable, "-m", "carefulness_ros.cli", "evaluate", str(short_bag), str(second),
                              "--model", str(random_model), "--json", str(out), "--workers", "1"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "CAREFULNESS_CACHE": str(cache)})
+                            env={**os.environ, "CAREFULNESS_CACHE": str(cache)},
+                            # background jobs of a script inherit SIGINT ignored: give the child Ctrl-C back
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # noqa: PLW1509
     deadline = time.monotonic() + 120
     while not [p for p in cache.glob("*.npz") if ".tmp." not in p.name] and time.monotonic() < deadline \
             and proc.poll() is None:

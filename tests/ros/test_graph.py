@@ -89,7 +89,7 @@ def test_sigterm_stops_every_process_cleanly_within_3_s(random_model: Path, tmp_
     out, _ = proc.communicate(timeout=10)
     assert time.monotonic() - started < 3.0
     assert proc.returncode == 0, out
-    assert "terminate called" not in out and "Traceback" not in out
+    assert "terminate called" not in out and "Traceback" not in out, out
     for pid in children:
         assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
 
