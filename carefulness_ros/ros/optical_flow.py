@@ -103,10 +103,7 @@ class OpticalFlowNode(Node):
         sample = stage.update(stamp, gray)
         if sample is None:
             return
-        if not np.isfinite(sample.flow).all():
-            self._counters["invalid_images"] += 1
-            self._monitor.warn("nonfinite", "optical flow produced NaN/inf; the sample is passed on and cleaned "
-                               "by the velocity stage")
+        # NaN/inf in the field are counted and cleaned once, by the velocity stage that receives it
         frame_id = self._frame_id or msg.header.frame_id
         self._pub.publish(flow_to_msg(sample, frame_id))
         if self._debug.get_subscription_count() > 0:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any
 
@@ -30,7 +29,8 @@ class VelocityNode(Node):
         self._mask_pub = self.create_publisher(Image, "carefulness/debug/moving_region", qos.DEBUG)
         self.create_subscription(FlowField, "carefulness/flow", self._on_flow, qos.STAGE)
         self._monitor = StageMonitor(self, "velocity", lambda: {
-            **self._counters, **{f"stage_{k}": v for k, v in dataclasses.asdict(self._stage.counters).items()}})
+            **self._counters, "stage_samples": self._stage.counters.samples,
+            "stage_invalid_non_finite": self._stage.counters.non_finite_flows})
 
     def _rebuild(self, config: RegionConfig) -> None:
         self._stage = VelocityStage(config)
@@ -47,7 +47,11 @@ class VelocityNode(Node):
             self._counters["backwards_resets"] += 1
             self._stage.reset()
         self._last_ns = stamp
+        non_finite = self._stage.counters.non_finite_flows
         sample = self._stage.update(stamp, flow, dt)
+        if self._stage.counters.non_finite_flows > non_finite:
+            self._monitor.warn("nonfinite", "a flow field held NaN/inf values; they were read as no motion "
+                               "(count in /diagnostics as stage_invalid_non_finite)")
         self._pub.publish(velocity_to_msg(sample, msg.header.frame_id))
         if self._mask_pub.get_subscription_count() > 0:
             mask = self._stage.moving_region(flow) * 255

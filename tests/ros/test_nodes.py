@@ -276,3 +276,16 @@ def test_a_burst_of_frames_is_absorbed_newest_first() -> None:
         before = node._stage.counters.frames
         pub.publish(image_msg(30 * NS, frame))  # the node still works after the burst
         assert h.spin_until(lambda: node._stage.counters.frames > before, 5.0)
+
+
+def test_velocity_node_counts_non_finite_flow_and_reads_it_as_rest() -> None:
+    with ros() as h:
+        node = h.add(VelocityNode(context=h.context))
+        out = h.collect(TangentialVelocity, "carefulness/velocity", qos.STAGE)
+        pub = h.publisher(FlowField, "carefulness/flow", qos.STAGE)
+        field = np.full((240, 320, 2), np.nan, np.float32)
+        msg = FlowField(dt=1 / 15, width=320, height=240)
+        msg.data = field.tobytes()
+        pub.publish(msg)
+        assert h.spin_until(lambda: len(out) == 1)
+        assert out[0].speed == pytest.approx(1 / 15) and node._stage.counters.non_finite_flows == 1
