@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
+from diagnostic_msgs.msg import DiagnosticArray
 
 from carefulness_ros.eval.offline import BagOutcome
 from carefulness_ros.eval.results import LabelledSegment
@@ -97,8 +98,16 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
     def on_segment(msg: Any) -> None:
         rec.segments[stamp_ns(msg.header)] = np.asarray(msg.speed, np.float32)
 
+    flow_frames = [0]
+
+    def on_diagnostics(msg: Any) -> None:
+        for status in msg.status:
+            if "optical flow" in status.name:
+                flow_frames[0] = max(flow_frames[0], *(int(kv.value) for kv in status.values if kv.key == "frames"))
+
     label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
     player.create_subscription(MotionSegment, "carefulness/segments", on_segment, qos.STAGE)
+    player.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     try:
         launcher.start()
         deadline = time.monotonic() + READY_TIMEOUT_S
@@ -109,6 +118,14 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
             if launcher.failed or time.monotonic() > deadline:
                 raise BagError(f"the node graph did not come up ({launcher.failed or 'timeout after 30 s'})")
             time.sleep(0.05)
+        # Best-effort DDS loses the first samples after matching. Losing frame 0 would shift the 15 Hz grid by a
+        # camera frame, so the first frame is sent until the flow node has it; when playback starts with the
+        # same frame, the stage drops it as a duplicate stamp and the grid is the offline one.
+        while flow_frames[0] < 1:
+            if launcher.failed or time.monotonic() > deadline:
+                raise BagError(f"the optical_flow node never received a frame ({launcher.failed or 'timeout'})")
+            player.publish_first()
+            time.sleep(0.2)
         player.start()
         player.finished.wait()
         count, quiet_since = len(rec.labels), time.monotonic()

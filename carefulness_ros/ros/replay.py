@@ -73,6 +73,12 @@ class BagPlayer(Node):
     def publisher_for(self, topic: str) -> Any:
         return self._bag_publishers[topic]
 
+    def publish_first(self) -> None:
+        """Publish the bag's first message once (to prime a best-effort link before playback)."""
+        for connection, _, raw in self._reader.messages(connections=self._connections):
+            self._bag_publishers[connection.topic].publish(bytes(raw))
+            return
+
     def start(self) -> None:
         self._thread = threading.Thread(target=self._play, name="bag_player", daemon=True)
         self._thread.start()
