@@ -106,15 +106,18 @@ def test_a_foreign_truncated_bag_cannot_be_opened(pristine, tmp_path: Path, rand
     assert_one_line_failure(result, bag, "cannot be opened as a bag")
 
 
-def test_a_foreign_sqlite3_bag_with_overwritten_pages_is_read_up_to_the_damage(pristine, tmp_path: Path,
-                                                                                random_model: Path) -> None:
+def test_a_foreign_bag_with_overwritten_bytes(pristine, tmp_path: Path, random_model: Path) -> None:
     storage, _ = pristine
-    if storage != "sqlite3":
-        pytest.skip("only sqlite3 locates damage; MCAP from rosbags has no CRCs (see test_overwritten_bytes...)")
     bag = damaged(pristine, tmp_path, "overwritten")
-    _strip_checksum(bag)
+    _strip_checksum(bag)  # as written by another tool: nothing records what the bytes should be
     out = tmp_path / "r.json"
     result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(out))
+    if storage == "mcap":
+        # rosbags' MCAP has no CRCs: the damage cannot be seen, the bag is read as it is (a documented limit)
+        assert "Traceback" not in result.stderr
+        assert json.loads(out.read_text())["transports"]["total"] == 2
+        return
+    # sqlite3 detects its damaged pages: the part before them is processed and the line says how much
     assert result.returncode != 0 and "Traceback" not in result.stderr
     assert "partly read" in result.stderr and " of " in result.stderr
     report = json.loads(out.read_text())
