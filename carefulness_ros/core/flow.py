@@ -120,6 +120,11 @@ class OpticalFlowStage:
             return True  # duplicates and backwards stamps are handled (counted) in update()
         return self._decimator.accepts(stamp_ns)
 
+    def skip(self) -> None:
+        """Count a frame the caller did not decode because accepts() said it would be decimated."""
+        self.counters.frames += 1
+        self.counters.decimated += 1
+
     def update(self, stamp_ns: int, image: np.ndarray) -> FlowSample | None:
         """Feed one frame; returns the flow to the previous kept frame when this one is kept."""
         self.counters.frames += 1

@@ -106,8 +106,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
             if origin is None:
                 origin = frame.stamp_ns
             if not pipeline.accepts(frame.stamp_ns):
-                pipeline.flow.counters.frames += 1
-                pipeline.flow.counters.decimated += 1
+                pipeline.flow.skip()
                 continue
             t0 = time.perf_counter()
             try:

@@ -69,8 +69,7 @@ class OpticalFlowNode(Node):
         self._counters["frames"] += 1
         stamp = stamp_ns(msg.header)
         if not self._stage.accepts(stamp):
-            self._stage.counters.frames += 1
-            self._stage.counters.decimated += 1
+            self._stage.skip()
             return
         with self._lock:
             if self._slot is not None:

@@ -43,16 +43,21 @@ def prime(h, pub, node) -> None:
     raise AssertionError("the camera link never delivered a frame")
 
 
+def feed(h, pub, node, frames, offset_ns: int = 10 * NS) -> None:
+    """Publish frames one at a time, each once the stage has taken the previous (the newest would win)."""
+    for stamp, frame in frames:
+        done = node._stage.counters.frames
+        pub.publish(image_msg(stamp + offset_ns, frame))
+        assert h.spin_until(lambda d=done: node._stage.counters.frames > d, 5.0)
+
+
 def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
     with ros() as h:
         node = h.add(OpticalFlowNode(context=h.context))
         flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
         pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
         prime(h, pub, node)
-        for stamp, frame in translated_stream(45.0, 30.0, 1.5):
-            done = node._stage.counters.frames
-            pub.publish(image_msg(stamp + 10 * NS, frame))  # after a gap: no pair with the warm-up frame
-            assert h.spin_until(lambda d=done: node._stage.counters.frames > d, 5.0)  # taken by the stage
+        feed(h, pub, node, translated_stream(45.0, 30.0, 1.5))  # after a gap: no pair with the warm-up frame
         # 45 frames at 30 fps: 23 kept at 15 Hz, the first only starts a pair
         assert h.spin_until(lambda: len(flows) == 22, 5.0), len(flows)
         f = flows[-1]
@@ -83,10 +88,7 @@ def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
 
         assert h.spin_until(warned, 5.0)
         flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
-        for stamp, frame in translated_stream(30.0, 15.0, 0.3):
-            done = node._stage.counters.frames
-            pub.publish(image_msg(stamp + 10 * NS, frame))
-            assert h.spin_until(lambda d=done: node._stage.counters.frames > d, 5.0)
+        feed(h, pub, node, translated_stream(30.0, 15.0, 0.3))
         assert h.spin_until(lambda: len(flows) >= 4, 5.0), len(flows)
 
 
