@@ -31,6 +31,9 @@ def _proc_times(pid: int) -> tuple[float, int]:
 @dataclass
 class LiveRun:
     latencies_ms: list[float] = field(default_factory=list)
+    # where the time goes: arrival here minus the frame stamp, for every V(t) sample and every segment
+    velocity_latency_ms: list[float] = field(default_factory=list)
+    segment_latency_ms: list[float] = field(default_factory=list)
     velocity_stamps: list[int] = field(default_factory=list)
     ready_s: float = float("nan")
     cpu_fraction: float = float("nan")  # of one core, pipeline nodes together
@@ -60,17 +63,22 @@ def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
 
 def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tuple[str, str]]],
               log: Callable[[str], None]) -> None:
-    from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
+    from carefulness_msgs.msg import CarefulnessLabel, MotionSegment, TangentialVelocity
 
     from carefulness_ros.io.images import stamp_ns
     from carefulness_ros.ros import qos
     from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
 
-    def on_label(msg: Any) -> None:
-        run.latencies_ms.append((node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6)
+    def age_ms(msg: Any) -> float:
+        return (node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6
 
-    label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
+    label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels",
+                                         lambda msg: run.latencies_ms.append(age_ms(msg)), qos.LABELS)
+    node.create_subscription(MotionSegment, "carefulness/segments",
+                             lambda msg: run.segment_latency_ms.append(age_ms(msg)), qos.STAGE)
+
     def on_velocity(msg: Any) -> None:
+        run.velocity_latency_ms.append(age_ms(msg))
         run.velocity_stamps.append(stamp_ns(msg.header))
 
     node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
@@ -104,6 +112,7 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         start = {n: _proc_times(pid) for n, pid in pids.items()}
         counters_at_start = dict(run.flow_counters)
         run.velocity_stamps.clear()
+        run.velocity_latency_ms.clear()
         begin = time.monotonic()
         samples = 0
         while time.monotonic() - begin < seconds:

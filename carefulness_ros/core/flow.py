@@ -10,6 +10,10 @@ import numpy as np
 from carefulness_ros.core.config import field, validate
 
 NS_PER_S = 1_000_000_000
+# The stage's output precision: half floats (11-bit mantissa: 0.05 % relative, +-65504 px/s). The live graph
+# carries the field between processes at this precision (half the bytes of float32, which keeps it on
+# Fast DDS's shared-memory path); rounding here, in the stage, gives offline evaluation the same numbers.
+FLOW_DTYPE = np.float16
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,7 @@ class FlowSample:
 
     stamp_ns: int
     dt_s: float
-    flow: np.ndarray  # (H, W, 2) float32, px/s; [..., 0] horizontal, [..., 1] vertical
+    flow: np.ndarray  # (H, W, 2) FLOW_DTYPE, px/s; [..., 0] horizontal, [..., 1] vertical
     previous_ns: int = 0  # stamp of the earlier frame of the pair
 
 
@@ -149,7 +153,9 @@ class OpticalFlowStage:
             return None
         flow = self._flow(previous, gray)
         flow *= np.float32(1.0 / dt_s)
-        return FlowSample(stamp_ns=stamp_ns, dt_s=dt_s, flow=flow, previous_ns=last)
+        with np.errstate(over="ignore"):  # beyond 65504 px/s becomes inf: counted by the velocity stage
+            rounded = flow.astype(FLOW_DTYPE)
+        return FlowSample(stamp_ns=stamp_ns, dt_s=dt_s, flow=rounded, previous_ns=last)
 
     def _flow(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
         c = self.config

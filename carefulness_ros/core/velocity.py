@@ -87,8 +87,9 @@ class VelocityStage:
         return mask
 
     def update(self, stamp_ns: int, flow: np.ndarray, dt_s: float) -> VelocitySample:
-        """Feed one flow field (px/s) and the time between its frames."""
+        """Feed one flow field (px/s, float16 or float32) and the time between its frames."""
         self.counters.samples += 1
+        flow = np.asarray(flow, np.float32)  # OpenCV's magnitude and mean need float32
         if not np.isfinite(flow).all():
             self.counters.non_finite_flows += 1
             flow = np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)

@@ -45,8 +45,10 @@ class CarefulnessBiLSTM(nn.Module):
         self.head = nn.Linear(directions * config.hidden_size, config.num_outputs)
 
     def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
-        # packing is the exact mask: each direction reads only the first `lengths[i]` steps
-        packed = pack_padded_sequence(x, lengths.cpu(), batch_first=True, enforce_sorted=False)
-        _, (h, _) = self.lstm(packed)  # h: (directions, B, H), the last valid step of each direction
+        if bool((lengths == x.shape[1]).all()):  # nothing padded (e.g. one live segment): packing is a no-op
+            _, (h, _) = self.lstm(x)  # and costs more than the LSTM itself at batch 1
+        else:  # packing is the exact mask: each direction reads only the first `lengths[i]` steps
+            packed = pack_padded_sequence(x, lengths.cpu(), batch_first=True, enforce_sorted=False)
+            _, (h, _) = self.lstm(packed)  # h: (directions, B, H), the last valid step of each direction
         features = torch.cat(list(h), dim=1)  # (B, directions * H)
         return self.head(features)  # (B, 2) logits; sigmoid gives the two unit activations

@@ -20,6 +20,8 @@ from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import declare
 from carefulness_ros.ros.spin import StartupError, main_for
 
+MAX_CATCH_UP_FRAMES = 15  # a stall longer than this (half a second at 30 fps) skips frames instead
+
 
 class CameraSourceNode(Node):
     """Publishes camera/image_raw (or .../compressed), camera/camera_info and ground_truth/movements."""
@@ -44,7 +46,11 @@ class CameraSourceNode(Node):
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos.CAMERA_OUT)
         self._gt_pub = self.create_publisher(MovementAnnotation, "ground_truth/movements", qos.LABELS)
         self._published = 0
-        self._monitor = StageMonitor(self, "camera source", lambda: {"published": self._published})
+        self._caught_up = 0  # synthetic frames rendered late because the timer missed their period
+        self._behind = 0  # synthetic frames skipped after a stall longer than MAX_CATCH_UP_FRAMES
+        self._frame_index = 0
+        self._monitor = StageMonitor(self, "camera source", lambda: {
+            "published": self._published, "late_rendered": self._caught_up, "dropped_behind": self._behind})
         if self._source == "synthetic":
             self._start_synthetic(scenario, int(seed))
         else:
@@ -55,40 +61,67 @@ class CameraSourceNode(Node):
         from carefulness_ros.core.synth.session import SessionRenderer, plan_session, scenario_sessions
 
         self._session_index = 0
-        self._scenario, self._seed = scenario, seed
         self._plan_factory = lambda i: plan_session(scenario, scenario_sessions(scenario, i + 1, seed)[i].subject,
                                                     seed * 1000 + i)
         self._renderer_type = SessionRenderer
-        self._new_session()
-        self.create_timer(1.0 / self._fps, self._tick_synthetic)
+        self._last_grid_ns: int | None = None  # the timer period the last frame belongs to
+        self._new_session(self.get_clock().now().nanoseconds)
+        self._timer = self.create_timer(1.0 / self._fps, self._tick_synthetic)
 
-    def _new_session(self) -> None:
+    def _new_session(self, t0_ns: int) -> None:
         plan = self._plan_factory(self._session_index)
         self._renderer = self._renderer_type(plan, jpeg_quality=0)
-        self._t0_ns = self.get_clock().now().nanoseconds
-        self._frame_index = 0
+        self._t0_ns = t0_ns
         self._pending = sorted(plan.movements, key=lambda m: m.end_s)
         self._info = plan.camera.camera_info()
         self.get_logger().info(f"synthetic {plan.scenario} session of subject {plan.subject.subject_id}, "
                                f"{plan.duration_s:.0f} s, {len(plan.transports)} transports")
 
     def _tick_synthetic(self) -> None:
+        """One frame per timer period, captured on the timer's grid; periods the timer missed are rendered late.
+
+        rclpy's timer skips the periods it could not keep under load; a camera does not. Every frame is
+        captured at its grid time and stamped when its rendering would have been complete had it started on
+        time, so the stream stays regular (the 15 Hz series loses no sample) and any lateness of this process
+        counts as latency downstream rather than disappearing. A stall longer than MAX_CATCH_UP_FRAMES skips
+        frames (counted as dropped_behind).
+        """
         t0 = time.perf_counter()
-        now_ns = self.get_clock().now().nanoseconds
-        t_s = (now_ns - self._t0_ns) / 1e9
-        if t_s >= self._renderer.plan.duration_s:
+        period = self._timer.timer_period_ns
+        now = self.get_clock().now().nanoseconds
+        until_next = self._timer.time_until_next_call()
+        grid = now if until_next is None else now + until_next - period
+        if self._last_grid_ns is not None:
+            missed = round((grid - self._last_grid_ns) / period) - 1
+            if missed > MAX_CATCH_UP_FRAMES:
+                self._behind += missed
+                self._monitor.warn("behind", f"the synthetic camera was stalled for {missed} frame periods; "
+                                   "those frames are skipped (count in /diagnostics as dropped_behind)")
+            else:
+                for i in range(1, missed + 1):
+                    self._caught_up += 1
+                    self._render(self._last_grid_ns + i * period, period)
+        self._render(grid, period)
+        self._last_grid_ns = grid
+        self._monitor.processed(time.perf_counter() - t0)
+
+    def _render(self, grid_ns: int, period_ns: int) -> None:
+        """Render and publish the frame captured at `grid_ns`."""
+        if (grid_ns - self._t0_ns) / 1e9 >= self._renderer.plan.duration_s:
             self._session_index += 1
-            self._new_session()
-            return
+            self._new_session(grid_ns)
+        t_s = (grid_ns - self._t0_ns) / 1e9
+        started = time.perf_counter_ns()
         frame = self._renderer.frame(t_s)
         # stamped when the frame is complete, as a camera stamps at capture: rendering is not pipeline latency
-        self._publish_bgr(frame, self.get_clock().now().nanoseconds)
+        # (capped at half a period so stamps keep their order even if one frame renders slowly)
+        stamp = grid_ns + min(time.perf_counter_ns() - started, period_ns // 2)
+        self._publish_bgr(frame, stamp)
         while self._pending and self._pending[0].end_s <= t_s:
             m = self._pending.pop(0)
             self._publish_annotation(m.kind, m.label, self._t0_ns + round(m.start_s * 1e9),
                                      self._t0_ns + round(m.end_s * 1e9), self._renderer.plan.subject.subject_id,
                                      self._renderer.plan.scenario)
-        self._monitor.processed(time.perf_counter() - t0)
 
     def _publish_annotation(self, kind: str, label: str, start_ns: int, end_ns: int, subject: str,
                             scenario: str) -> None:
@@ -144,7 +177,6 @@ class CameraSourceNode(Node):
         self._shift = 0
         self._next: Any = None
         self._info = {"k": None}
-        self._frame_index = 0
         self._gt_sent = 0
         self.create_timer(0.002, self._tick_bag)
         self.get_logger().info(f"playing {path} ({topic}) at {self._rate}x{' in a loop' if self._loop else ''}")

@@ -15,6 +15,8 @@ from carefulness_ros.io.errors import ImageError
 from carefulness_ros.io.images import time_ns
 
 MAX_FLOW_PIXELS = 1280 * 960
+# FlowField.encoding -> element type
+FLOW_ENCODINGS: dict[str, np.dtype[Any]] = {"16FC2": np.dtype("<f2"), "32FC2": np.dtype("<f4")}
 
 
 def to_time(ns: int) -> Time:
@@ -28,21 +30,27 @@ def flow_to_msg(sample: FlowSample, frame_id: str) -> FlowField:
     msg.previous_stamp = to_time(sample.previous_ns)
     msg.dt = float(sample.dt_s)
     msg.height, msg.width = int(sample.flow.shape[0]), int(sample.flow.shape[1])
-    msg.data = np.ascontiguousarray(sample.flow, dtype="<f4").tobytes()
+    dtype = np.dtype(sample.flow.dtype).newbyteorder("<")
+    msg.encoding = next(name for name, d in FLOW_ENCODINGS.items() if d == dtype)
+    msg.data = np.ascontiguousarray(sample.flow, dtype=dtype).tobytes()
     return msg
 
 
 def msg_to_flow(msg: Any) -> tuple[int, np.ndarray, float]:
-    """(stamp_ns, (H, W, 2) float32 px/s, dt_s) of a FlowField; ImageError when it is inconsistent."""
+    """(stamp_ns, (H, W, 2) px/s, dt_s) of a FlowField; ImageError when it is inconsistent."""
     h, w = int(msg.height), int(msg.width)
     if h <= 0 or w <= 0 or h * w > MAX_FLOW_PIXELS:
         raise ImageError(f"flow field of {w}x{h} pixels is empty or too large")
-    if len(msg.data) != h * w * 8:
-        raise ImageError(f"flow field has {len(msg.data)} bytes, {w}x{h} needs {h * w * 8}")
+    dtype: np.dtype[Any] | None = FLOW_ENCODINGS.get(msg.encoding)
+    if dtype is None:
+        raise ImageError(f"flow field encoding {msg.encoding!r} is not one of {', '.join(FLOW_ENCODINGS)}")
+    if len(msg.data) != h * w * 2 * dtype.itemsize:
+        raise ImageError(f"flow field has {len(msg.data)} bytes, {w}x{h} {msg.encoding} needs "
+                         f"{h * w * 2 * dtype.itemsize}")
     dt = float(msg.dt)
     if not (0.0 < dt < 60.0):
         raise ImageError(f"flow field dt={dt} s is not a positive time between frames")
-    flow = np.frombuffer(msg.data, dtype="<f4").reshape(h, w, 2)
+    flow = np.frombuffer(msg.data, dtype=dtype).reshape(h, w, 2)
     return time_ns(msg.header.stamp), flow, dt
 
 

@@ -25,6 +25,7 @@ from carefulness_ros.ros.spin import main_for
 
 def flow_to_bgr(flow: np.ndarray, full_scale: float = 200.0) -> np.ndarray:
     """Colour-coded flow: hue is direction, brightness is speed (saturating at `full_scale` px/s)."""
+    flow = np.asarray(flow, np.float32)
     mag, ang = cv2.cartToPolar(flow[..., 0], flow[..., 1], angleInDegrees=True)
     hsv = np.empty((*flow.shape[:2], 3), np.uint8)
     hsv[..., 0] = (ang / 2).astype(np.uint8)
@@ -44,7 +45,7 @@ class OpticalFlowNode(Node):
         self._frame_id = declare(self, "frame_id", "", "frame_id of the outputs (empty: the camera's)")
         self._params = StageParameters(self, FlowConfig, "flow", on_change=self._rebuild)
         self._stage = OpticalFlowStage(self._params.config)
-        self._counters = {"frames": 0, "dropped_superseded": 0, "invalid_images": 0}
+        self._counters = {"frames": 0, "dropped_superseded": 0, "invalid_images": 0, "errors": 0}
         self._pub = self.create_publisher(FlowField, "carefulness/flow", qos.STAGE)
         self._debug = self.create_publisher(Image, "carefulness/debug/flow_image", qos.DEBUG)
         if transport in ("auto", "raw"):
@@ -88,7 +89,13 @@ class OpticalFlowNode(Node):
                     return
                 msg, self._slot = self._slot, None
                 stage = self._stage
-            self._process(stage, msg)
+            try:
+                self._process(stage, msg)
+            except Exception as err:  # the worker must outlive one bad frame
+                if not self.context.ok():
+                    return  # SIGTERM shut the context down while this frame was being published
+                self._counters["errors"] += 1
+                self.get_logger().error(f"optical flow failed on a frame and skipped it: {err!r}")
 
     def _process(self, stage: OpticalFlowStage, msg: Any) -> None:
         t0 = time.perf_counter()

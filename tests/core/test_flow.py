@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from carefulness_ros.core.errors import ConfigError
-from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage
+from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage, to_gray
 from carefulness_ros.core.velocity import VelocityStage
 
 NS = 1_000_000_000
@@ -111,3 +111,16 @@ def test_a_frame_rate_change_mid_stream_keeps_the_15_hz_series() -> None:
             t += 1.0 / fps
     rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / NS)
     assert rate == pytest.approx(15.0, rel=0.1)
+
+
+def test_the_stage_rounds_flow_to_half_floats_within_their_precision() -> None:
+    """Offline and live see the same numbers: the stage itself rounds to what the FlowField carries."""
+    (t0, a), _, (t1, b) = list(translated_stream(45.0, 30.0, 0.1))
+    stage = OpticalFlowStage()
+    assert stage.update(t0, a) is None
+    sample = stage.update(t1, b)
+    assert sample is not None and sample.flow.dtype == np.float16
+    gray_a, gray_b = (to_gray(x, 320, 240) for x in (a, b))
+    exact = cv2.calcOpticalFlowFarneback(gray_a, gray_b, None, 0.5, 3, 15, 3, 5, 1.2, 0) / np.float32(sample.dt_s)
+    error = np.abs(sample.flow.astype(np.float32) - exact)
+    assert 0.0 < float(error.max()) <= float(np.abs(exact).max()) * 2.0**-11  # rounded, by half a unit at most

@@ -63,7 +63,8 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         f = flows[-1]
         assert (f.width, f.height) == (320, 240)
         assert f.dt == pytest.approx(1 / 15, rel=1e-3)
-        field = np.frombuffer(f.data, "<f4").reshape(240, 320, 2)
+        assert f.encoding == "16FC2" and len(f.data) == 240 * 320 * 2 * 2  # half floats: 307 kB
+        field = np.frombuffer(f.data, "<f2").reshape(240, 320, 2).astype(np.float32)
         assert abs(np.median(field[60:180, 60:260, 0])) == pytest.approx(45.0, rel=0.08)
         assert node._counters["dropped_superseded"] == 0
 
@@ -92,24 +93,52 @@ def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
         assert h.spin_until(lambda: len(flows) >= 4, 5.0), len(flows)
 
 
+def test_the_optical_flow_worker_outlives_an_unexpected_error() -> None:
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
+        pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+        prime(h, pub, node)
+        stage, calls = node._stage, []
+        real_update = stage.update
+
+        def failing_once(stamp, gray):
+            calls.append(stamp)
+            if len(calls) == 1:
+                raise RuntimeError("injected")
+            return real_update(stamp, gray)
+
+        stage.update = failing_once
+        feed(h, pub, node, translated_stream(30.0, 30.0, 0.5))
+        assert node._counters["errors"] == 1
+        assert h.spin_until(lambda: len(flows) >= 5, 5.0), len(flows)
+
+
 def test_velocity_node_measures_a_moving_patch() -> None:
     with ros() as h:
-        h.add(VelocityNode(context=h.context))
+        node = h.add(VelocityNode(context=h.context))
         out = h.collect(TangentialVelocity, "carefulness/velocity", qos.STAGE)
         pub = h.publisher(FlowField, "carefulness/flow", qos.STAGE)
         field = np.zeros((240, 320, 2), np.float32)
         field[80:160, 100:200] = (30.0, 40.0)
-        msg = FlowField(dt=1 / 15, width=320, height=240)
+        # a float32 field from a third-party publisher, then the half floats optical_flow sends
+        msg = FlowField(dt=1 / 15, width=320, height=240, encoding="32FC2")
         msg.header.stamp = to_time(NS)
         msg.data = field.tobytes()
         pub.publish(msg)
-        broken = FlowField(dt=1 / 15, width=320, height=240)
+        broken = FlowField(dt=1 / 15, width=320, height=240, encoding="16FC2")
         broken.data = b"\0" * 10
         pub.publish(broken)
-        assert h.spin_until(lambda: len(out) >= 1)
-        assert out[0].speed == pytest.approx(50.0, rel=1e-3)
+        half = FlowField(dt=1 / 15, width=320, height=240, encoding="16FC2")
+        half.header.stamp = to_time(NS + 66_666_667)
+        half.data = field.astype(np.float16).tobytes()
+        pub.publish(half)
+        assert h.spin_until(lambda: len(out) >= 2)
+        for sample in out:
+            assert sample.speed == pytest.approx(50.0, rel=1e-3)
+            assert sample.moving_fraction == pytest.approx(80 * 100 / (240 * 320))
         assert (out[0].header.stamp.sec, out[0].header.stamp.nanosec) == (1, 0)
-        assert out[0].moving_fraction == pytest.approx(80 * 100 / (240 * 320))
+        assert node._counters["invalid_flows"] == 1
 
 
 def test_segmentation_node_emits_movements_when_they_end() -> None:
@@ -260,6 +289,31 @@ def test_camera_source_streams_the_synthetic_eye_live() -> None:
         assert (m.width, m.height, m.encoding) == (320, 240, "bgr8") and len(m.data) == 320 * 240 * 3
 
 
+def test_the_synthetic_camera_renders_frames_its_timer_missed_and_skips_after_a_stall() -> None:
+    """A loaded machine delays the timer; the 30 fps stream must stay regular or 15 Hz samples are lost."""
+    import time
+
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from carefulness_ros.ros.camera_source import MAX_CATCH_UP_FRAMES, CameraSourceNode
+
+    deep = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    with ros(["test", "--ros-args", "-p", "fps:=30.0"]) as h:
+        images = h.collect(Image, "camera/image_raw", deep, wait=False)
+        node = h.add(CameraSourceNode(context=h.context))
+        assert h.spin_until(lambda: len(images) >= 10, 10.0)
+        time.sleep(0.2)  # the executor is not spun: six timer periods pass without a callback
+        before = len(images)
+        assert h.spin_until(lambda: len(images) >= before + 12, 5.0)
+        assert node._caught_up >= 5 and node._behind == 0
+        gaps = np.diff([stamp_ns_of(m) for m in images]) / (NS / 30)
+        assert gaps.min() > 0.5 and gaps.max() < 1.5, gaps  # every frame period has its frame
+        time.sleep((MAX_CATCH_UP_FRAMES + 10) / 30)  # a stall longer than catching up is worth
+        caught_up = node._caught_up
+        h.spin_until(lambda: False, 0.3)
+        assert node._behind >= MAX_CATCH_UP_FRAMES + 5 and node._caught_up == caught_up
+
+
 def stamp_ns_of(msg) -> int:
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
@@ -285,8 +339,8 @@ def test_velocity_node_counts_non_finite_flow_and_reads_it_as_rest() -> None:
         node = h.add(VelocityNode(context=h.context))
         out = h.collect(TangentialVelocity, "carefulness/velocity", qos.STAGE)
         pub = h.publisher(FlowField, "carefulness/flow", qos.STAGE)
-        field = np.full((240, 320, 2), np.nan, np.float32)
-        msg = FlowField(dt=1 / 15, width=320, height=240)
+        field = np.full((240, 320, 2), np.nan, np.float16)
+        msg = FlowField(dt=1 / 15, width=320, height=240, encoding="16FC2")
         msg.data = field.tobytes()
         pub.publish(msg)
         assert h.spin_until(lambda: len(out) == 1)
