@@ -232,6 +232,10 @@ def inference_ms(model: Path | None, n: int = 300) -> tuple[float, float]:
     return float(np.median(times)), float(np.percentile(times, 99))
 
 
+def _median(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
+
+
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -245,7 +249,10 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
     p99s = [_pct(r.latencies_ms, 99) for r in live if r.latencies_ms]
     results["latency_ms"] = {"median_of_runs": statistics.median(medians) if medians else None,
                              "run_medians": medians, "p99_of_runs": statistics.median(p99s) if p99s else None,
-                             "run_p99": p99s, "labels": [len(r.latencies_ms) for r in live]}
+                             "run_p99": p99s, "labels": [len(r.latencies_ms) for r in live],
+                             # where it goes: arrival of every V(t) sample and of every segment, same runs
+                             "velocity_median": _median([x for r in live for x in r.velocity_latency_ms]),
+                             "segment_median": _median([x for r in live for x in r.segment_latency_ms])}
     results["graph_ready_s"] = {"median": statistics.median([r.ready_s for r in live]),
                                 "runs": [r.ready_s for r in live]}
     if load_minutes > 0:
@@ -284,6 +291,10 @@ def format_bench(r: dict[str, Any]) -> str:
              "runs: " + ", ".join(f(x) for x in lat["run_medians"])),
             ("recognition latency, p99 [ms]", f(lat["p99_of_runs"]), "<= 70",
              "runs: " + ", ".join(f(x) for x in lat["run_p99"])),
+            ("  of which: frame to V(t) sample [ms]", f(lat.get("velocity_median")), "",
+             "median arrival of every V(t) sample: camera hop, decode, flow, flow hop, velocity stage, hop"),
+            ("  of which: frame to segment [ms]", f(lat.get("segment_median")), "",
+             "median arrival of every segment: + segmentation and its hop; the rest is the classifier"),
             ("graph ready after launch [s]", f(r["graph_ready_s"]["median"], ".2f"), "<= 5",
              "runs: " + ", ".join(f(x, ".2f") for x in r["graph_ready_s"]["runs"])),
             ("classifier inference, median [ms]", f(r["inference_ms"]["median"], ".2f"), "<= 2",
@@ -413,3 +424,92 @@ def _soak(node: Any, launcher: Any, minutes: float, seed: int) -> dict[str, Any]
             "labels": len(labels), "segments_without_label": len([s for s in seg_set if s not in lab_counts]),
             "labels_without_segment": len([s for s in lab_counts if s not in seg_set]),
             "segments_with_several_labels": len([s for s, n in lab_counts.items() if n > 1])}
+
+
+LARGE_FRAMES_PROFILE = Path(__file__).resolve().parents[1] / "launch_scripts" / "fastdds_large_frames.xml"
+TRANSPORT_SIZES = (230_400, 307_200, 614_400, 921_600)  # bgr8 320x240, half-float flow, float32 flow, bgr8 640x480
+
+
+def transport(sizes: tuple[int, ...] = TRANSPORT_SIZES, count: int = 120, rate_hz: float = 15.0,
+              log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+    """One hop between two processes per message size, reliable and best effort, without and with the
+    large-frames Fast DDS profile on the publishing side: delivered fraction and arrival − stamp."""
+    rows = []
+    for size in sizes:
+        for reliable in (True, False):
+            for profile in (None, LARGE_FRAMES_PROFILE):
+                row = _hop(size, reliable, profile, count, rate_hz)
+                log(f"{size:>8} B {'reliable' if reliable else 'best effort':<11} "
+                    f"{'large-frames profile' if profile else 'Fast DDS defaults':<20} delivered "
+                    f"{row['delivered']}/{count}, median {row['median_ms']:.2f} ms, p90 {row['p90_ms']:.2f} ms")
+                rows.append(row)
+    return rows
+
+
+def _hop_qos(reliable: bool) -> Any:
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+
+def _hop(size: int, reliable: bool, profile: Path | None, count: int, rate_hz: float) -> dict[str, Any]:
+    import subprocess
+
+    from rclpy.node import Node
+    from sensor_msgs.msg import Image
+
+    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.ros.spin import spinning
+
+    env = dict(os.environ)
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+    if profile is not None:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    ages: list[float] = []
+    with spinning(lambda context: Node("carefulness_hop_sub", context=context), ["hop"]) as node:
+        def on_msg(msg: Any) -> None:
+            ages.append((node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6)
+
+        node.create_subscription(Image, "carefulness_bench/hop", on_msg, _hop_qos(reliable))
+        peer = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", str(size),
+                               "reliable" if reliable else "best_effort", str(count), str(rate_hz)],
+                              check=False, env=env, capture_output=True, text=True, timeout=120)
+        if peer.returncode != 0:
+            raise RuntimeError(f"the publishing process failed: {peer.stderr.strip().splitlines()[-1:]}")
+        time.sleep(0.5)  # the last messages in flight
+    return {"bytes": size, "reliable": reliable, "profile": profile is not None, "sent": count,
+            "delivered": len(ages), "median_ms": _pct(ages, 50), "p90_ms": _pct(ages, 90)}
+
+
+def _hop_publisher(size: int, reliability: str, count: int, rate_hz: float) -> None:
+    """The publishing side of one transport measurement (its own process, so it has its own DDS profile)."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import Image
+
+    from carefulness_ros.ros.convert import to_time
+    from carefulness_ros.ros.spin import spinning
+
+    with spinning(lambda context: Node("carefulness_hop_pub", context=context), ["hop"]) as node:
+        pub = node.create_publisher(Image, "carefulness_bench/hop", _hop_qos(reliability == "reliable"))
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            if time.monotonic() > deadline:
+                raise SystemExit("no subscriber matched within 30 s")
+            time.sleep(0.02)
+        time.sleep(1.0)  # Fast DDS drops best-effort samples sent right after matching
+        data = bytes(size)
+        start = time.monotonic()
+        for i in range(count):
+            msg = Image(height=1, width=size, encoding="mono8", step=size)
+            msg.data = data
+            msg.header.stamp = to_time(node.get_clock().now().nanoseconds)
+            pub.publish(msg)
+            time.sleep(max(0.0, start + (i + 1) / rate_hz - time.monotonic()))
+        time.sleep(0.5)
+
+
+if __name__ == "__main__":  # the other end of `carefulness bench --transport`, started by _hop()
+    if len(sys.argv) != 6 or sys.argv[1] != "hop-publisher" or sys.argv[3] not in ("reliable", "best_effort"):
+        raise SystemExit("usage: python -m carefulness_ros.bench hop-publisher BYTES reliable|best_effort COUNT HZ")
+    _hop_publisher(int(sys.argv[2]), sys.argv[3], int(sys.argv[4]), float(sys.argv[5]))

@@ -31,7 +31,6 @@ os.environ.setdefault("CAREFULNESS_CACHE", "")  # set per session below
 
 REPO = Path(__file__).resolve().parents[1]
 REALWORLD = REPO.parent / "shared" / "realworld"
-SHIPPED_MODEL = REPO / "models" / "carefulness_bilstm"
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -22,7 +22,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bags, or directories holding bags")
     p.add_argument("--annotations", nargs="+", type=Path, default=None, metavar="CSV", help="one CSV per bag")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")
-    p.add_argument("--model", type=Path, default=None, help="model path prefix (default: the shipped model)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="model path prefix (default: the shipped model for --flow-method)")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
     p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write a Markdown report with figures")
     p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
@@ -82,9 +83,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from carefulness_ros.ml.infer import CarefulnessClassifier
+    from carefulness_ros.ml.shipped import model_for
 
     torch.set_num_threads(1)
-    classifier = CarefulnessClassifier(args.model)
+    model = model_for(args.flow_method, args.model)
+    classifier = CarefulnessClassifier(model)
     trained_on = classifier.model.card.get("features", {}).get("flow_method", "farneback")
     if trained_on != args.flow_method:
         print(f"carefulness evaluate: warning: the model was trained on {trained_on} flow, evaluating with "
@@ -98,7 +101,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
             for i, bag in enumerate(bags):
                 try:
-                    outcomes.append(evaluate_through_ros(bag, args.model, args.image_topic,
+                    outcomes.append(evaluate_through_ros(bag, model, args.image_topic,
                                                          args.annotations[i] if args.annotations else None,
                                                          args.rate, flow_method=args.flow_method))
                 except BagError as err:
@@ -232,6 +235,10 @@ def add_bench_parser(sub: Any) -> None:
     p.add_argument("--soak-minutes", type=float, default=0.0,
                    help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
                    "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
+    p.add_argument("--transport", action="store_true",
+                   help="instead of the measures: one DDS hop per message size (camera frames, flow fields), "
+                   "reliable and best effort, with Fast DDS defaults and with launch_scripts/"
+                   "fastdds_large_frames.xml on the publishing side")
     p.set_defaults(func=run_bench_cmd)
 
 
@@ -252,6 +259,13 @@ def run_bench_cmd(args: argparse.Namespace) -> int:
         ok = result["segments_without_label"] == result["labels_without_segment"] == 0 and \
             result["segments_with_several_labels"] == 0
         return 0 if ok else 1
+    if args.transport:
+        from carefulness_ros.bench import transport
+
+        rows = transport(log=lambda s: print(s, flush=True))
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=2) + "\n")
+        return 0
     bags = find_bags(args.bags) if args.bags else []
     results = run_bench(args.runs, args.seconds, args.load_minutes, bags, args.workers, args.model, args.json,
                         log=lambda s: print(s, file=sys.stderr, flush=True))

@@ -16,7 +16,8 @@ def _graph_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--namespace", default="", help="namespace of all nodes and topics, e.g. /robot1")
     p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="extra topic remapping")
     p.add_argument("--single-process", action="store_true", help="compose all nodes in one process")
-    p.add_argument("--model", type=Path, default=None, help="model path prefix (default: the shipped model)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="model path prefix (default: the shipped model for the flow method)")
     p.add_argument("--flow-method", choices=("farneback", "dis"), default=None, help="optical-flow method")
 
 
@@ -53,6 +54,7 @@ def add_parsers(sub: Any) -> None:
 def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: list[tuple[str, str]],
              node_params: dict[str, list[tuple[str, str]]]) -> Any:
     from carefulness_ros.cli.main import UserError
+    from carefulness_ros.ml.shipped import model_for
     from carefulness_ros.ros.launcher import GraphOptions
 
     remaps = list(extra_remaps)
@@ -63,8 +65,9 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
         remaps.append((src, dst))
     if args.params is not None and not args.params.is_file():
         raise UserError(f"--params {args.params}: no such file")
-    if args.model is not None:
-        node_params.setdefault("classifier", []).append(("model", str(args.model)))
+    if args.model is not None or args.flow_method not in (None, "farneback"):
+        # DIS features need the model trained on them: the shipped one unless --model says otherwise
+        node_params.setdefault("classifier", []).append(("model", str(model_for(args.flow_method, args.model))))
     if args.flow_method:
         node_params.setdefault("optical_flow", []).append(("flow.method", args.flow_method))
     ns = args.namespace

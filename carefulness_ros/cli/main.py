@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -146,6 +147,21 @@ def run(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"carefulness {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as err:  # a path the user gave cannot be read or written: say which and why
+        if err.filename is None:
+            raise
+        print(f"carefulness {args.command}: {_path_problem(err)}", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+def _path_problem(err: OSError) -> str:
+    """One sentence for a file-system error, naming the dangling link behind a confusing 'File exists'."""
+    path = Path(err.filename)
+    for p in (path, *path.parents):
+        if p.is_symlink() and not p.exists():
+            return (f"{p} is a symbolic link to {os.readlink(p)}, which does not exist; create the target "
+                    f"directory or remove the link")
+    return f"{err.filename}: {err.strerror or err}; check the path and its permissions"
 
 
 def main() -> None:

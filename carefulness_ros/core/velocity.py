@@ -74,6 +74,7 @@ class VelocityStage:
     def moving_region(self, flow: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
         c = self.config
+        flow = np.asarray(flow, np.float32)  # no copy when update() already converted it
         magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])
         mask: np.ndarray = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
         if self._kernel is not None:

@@ -10,9 +10,8 @@ import numpy as np
 import torch
 
 from carefulness_ros.ml.model import LABELS
+from carefulness_ros.ml.shipped import DEFAULT_MODEL
 from carefulness_ros.ml.store import LoadedModel, load_model
-
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "carefulness_bilstm"
 
 
 @dataclass(frozen=True)

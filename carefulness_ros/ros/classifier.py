@@ -29,7 +29,7 @@ class ClassifierNode(Node):
 
         torch.set_num_threads(1)
         path = declare(self, "model", str(DEFAULT_MODEL), "Model path prefix (NAME for NAME.safetensors + "
-                       "NAME.json); default: the shipped model")
+                       "NAME.json); default: the shipped model for Farnebäck flow")
         try:
             self._classifier = CarefulnessClassifier(Path(path))
         except ModelError as err:
@@ -41,7 +41,9 @@ class ClassifierNode(Node):
         self._monitor = StageMonitor(self, "classifier", lambda: {"labels": self._labels,
                                                                   "invalid_segments": self._invalid})
         self._classifier.predict_batch([np.ones(15, np.float32)])  # warm up so the first label is as fast as the rest
-        self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready")
+        flow = self._classifier.model.card.get("features", {}).get("flow_method", "farneback")
+        self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready; it expects "
+                               f"{flow} flow (optical_flow's flow.method)")
 
     def _on_segment(self, msg: MotionSegment) -> None:
         t0 = time.perf_counter()

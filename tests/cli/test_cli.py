@@ -51,3 +51,15 @@ def test_synth_writes_a_bag_and_its_csv(tmp_path: Path) -> None:
     assert (tmp_path / "s.csv").read_text().startswith("start_s,end_s,movement,label")
     again = cli("synth", str(tmp_path / "s"), "--trials", "1")
     assert again.returncode == 1 and "already exists" in again.stderr
+
+
+def test_an_output_path_that_cannot_be_written_is_one_clear_line(tmp_path: Path) -> None:
+    (tmp_path / "bags").symlink_to(tmp_path / "gone")  # e.g. a link to a data disk that is not mounted
+    result = cli("dataset", str(tmp_path / "bags"), "--which", "g1")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert result.stderr.strip().count("\n") == 0
+    assert "is a symbolic link to" in result.stderr and "does not exist" in result.stderr
+    (tmp_path / "file").write_text("")
+    blocked = cli("synth", str(tmp_path / "file" / "s"), "--trials", "1")
+    assert blocked.returncode == 1 and "Traceback" not in blocked.stderr
+    assert str(tmp_path / "file") in blocked.stderr

@@ -130,3 +130,15 @@ def test_ctrl_c_reports_what_was_computed(short_bag: Path, tmp_path: Path, rando
     report = json.loads(out.read_text())
     assert report["partial"] is True
     assert report["transports"]["total"] == 4  # the first bag's results were kept
+
+
+def test_dis_flow_picks_the_shipped_dis_model_unless_one_is_given(short_bag: Path, tmp_path: Path,
+                                                                   random_model: Path) -> None:
+    out = tmp_path / "dis.json"
+    result = cli("evaluate", str(short_bag), "--flow-method", "dis", "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    assert json.loads(out.read_text())["model"]["name"] == "carefulness_bilstm_dis"
+    assert "warning" not in result.stderr  # model and flow agree
+    mismatched = cli("evaluate", str(short_bag), "--flow-method", "dis", "--model", str(random_model),
+                     "--json", str(out))
+    assert mismatched.returncode == 0 and "trained on farneback flow" in mismatched.stderr

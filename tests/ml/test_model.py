@@ -136,3 +136,15 @@ def test_a_pickle_disguised_as_a_model_is_never_executed(tmp_path: Path) -> None
     with pytest.raises(ModelError, match="safetensors"):
         load_model(tmp_path / "m")
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("method", ["farneback", "dis"])
+def test_each_shipped_model_loads_and_records_the_flow_it_was_trained_on(method: str) -> None:
+    from carefulness_ros.ml.shipped import SHIPPED_MODELS, model_for
+
+    assert model_for(method, None) == SHIPPED_MODELS[method]
+    clf = CarefulnessClassifier(SHIPPED_MODELS[method])
+    assert clf.model.card["features"]["flow_method"] == method
+    assert clf.model.card["training"]["seed"] == 0 and clf.model.card["metrics"]["test"]["sequences"] > 100
+    p = clf.predict(np.linspace(5.0, 80.0, 30, dtype=np.float32))
+    assert p.label in ("C", "NC") and 0.0 <= p.p_careful <= 1.0

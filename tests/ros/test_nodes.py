@@ -141,6 +141,23 @@ def test_velocity_node_measures_a_moving_patch() -> None:
         assert node._counters["invalid_flows"] == 1
 
 
+def test_debug_outputs_show_the_flow_and_the_moving_region_when_subscribed() -> None:
+    with ros() as h:
+        flow_node = h.add(OpticalFlowNode(context=h.context))
+        h.add(VelocityNode(context=h.context))
+        flow_images = h.collect(Image, "carefulness/debug/flow_image", qos.DEBUG)
+        masks = h.collect(Image, "carefulness/debug/moving_region", qos.DEBUG)
+        pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
+        prime(h, pub, flow_node)
+        feed(h, pub, flow_node, translated_stream(45.0, 30.0, 1.0))
+        assert h.spin_until(lambda: len(flow_images) >= 3 and len(masks) >= 3, 5.0), (len(flow_images), len(masks))
+        mask = np.frombuffer(masks[-1].data, np.uint8).reshape(240, 320)
+        assert masks[-1].encoding == "mono8" and set(np.unique(mask)) <= {0, 255}
+        assert (mask == 255).mean() > 0.8  # the whole texture moves (less at the borders it enters through)
+        colour = np.frombuffer(flow_images[-1].data, np.uint8).reshape(240, 320, 3)
+        assert flow_images[-1].encoding == "bgr8" and colour.mean() > 20  # 45 px/s shows as colour
+
+
 def test_segmentation_node_emits_movements_when_they_end() -> None:
     with ros() as h:
         h.add(SegmentationNode(context=h.context))

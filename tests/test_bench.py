@@ -1,0 +1,33 @@
+"""The benchmark's accounting (not its timings: those are measured, never asserted)."""
+
+from __future__ import annotations
+
+import re
+
+from carefulness_ros.bench import format_bench, lost_samples
+
+PERIOD = 66_666_667
+
+
+def test_lost_samples_counts_missing_periods_of_the_15_hz_series() -> None:
+    stamps = [i * PERIOD for i in range(30)]
+    assert lost_samples(stamps) == 0
+    gapped = stamps[:10] + stamps[12:20] + stamps[23:]  # 2 + 3 samples missing
+    assert lost_samples(gapped) == 5
+    jittered = [s + (5_000_000 if i % 2 else -5_000_000) for i, s in enumerate(stamps)]
+    assert lost_samples(jittered) == 0  # jitter is not loss
+
+
+def test_the_table_shows_each_measure_with_its_target_and_the_stage_breakdown() -> None:
+    results = {"latency_ms": {"median_of_runs": 27.5, "run_medians": [27.0, 27.5, 28.0], "p99_of_runs": 44.0,
+                              "run_p99": [43.0, 44.0, 45.0], "labels": [30, 31, 29], "velocity_median": 21.0,
+                              "segment_median": 23.0},
+               "graph_ready_s": {"median": 3.5, "runs": [3.4, 3.5, 3.6]},
+               "inference_ms": {"median": 0.4, "p99": 1.1}}
+    table = format_bench(results)
+    rows = {re.split(r"\s{2,}", line.strip())[0]: line for line in table.splitlines()[2:]}
+    assert "27.5" in rows["recognition latency, median [ms]"] and "<= 35" in rows["recognition latency, median [ms]"]
+    assert "27.0, 27.5, 28.0" in rows["recognition latency, median [ms]"]
+    assert "21.0" in rows["of which: frame to V(t) sample [ms]"]
+    assert "<= 2" in rows["classifier inference, median [ms]"]
+    assert not any("live load" in r for r in rows)  # measures that were not run are not printed
