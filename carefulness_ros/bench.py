@@ -247,8 +247,8 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
     live = [live_run(seconds, model) for _ in range(runs)]
     medians = [statistics.median(r.latencies_ms) for r in live if r.latencies_ms]
     p99s = [_pct(r.latencies_ms, 99) for r in live if r.latencies_ms]
-    results["latency_ms"] = {"median_of_runs": statistics.median(medians) if medians else None,
-                             "run_medians": medians, "p99_of_runs": statistics.median(p99s) if p99s else None,
+    results["latency_ms"] = {"median_of_runs": _median(medians),
+                             "run_medians": medians, "p99_of_runs": _median(p99s),
                              "run_p99": p99s, "labels": [len(r.latencies_ms) for r in live],
                              # where it goes: arrival of every V(t) sample and of every segment, same runs
                              "velocity_median": _median([x for r in live for x in r.velocity_latency_ms]),

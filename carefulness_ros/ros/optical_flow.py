@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections import deque
 from typing import Any
 
 import cv2
@@ -21,6 +22,8 @@ from carefulness_ros.ros.convert import flow_to_msg
 from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import StageParameters, declare
 from carefulness_ros.ros.spin import main_for
+
+PENDING_FRAMES = 2  # kept (15 Hz) camera frames that may wait for the flow worker
 
 
 def flow_to_bgr(flow: np.ndarray, full_scale: float = 200.0) -> np.ndarray:
@@ -54,7 +57,9 @@ class OpticalFlowNode(Node):
             self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, qos.CAMERA_IN)
         self._monitor = StageMonitor(self, "optical flow", self._all_counters)
         self._lock = threading.Condition()
-        self._slot: Any = None
+        # kept frames waiting for the worker: room for one stall of a frame period without losing a 15 Hz
+        # sample (depth 1 lost one on each stall over 66 ms); beyond that the oldest is dropped
+        self._pending: deque[Any] = deque()
         self._running = True
         self._worker = threading.Thread(target=self._work, name="optical_flow", daemon=True)
         self._worker.start()
@@ -73,21 +78,22 @@ class OpticalFlowNode(Node):
             self._stage.skip()
             return
         with self._lock:
-            if self._slot is not None:
+            if len(self._pending) == PENDING_FRAMES:
+                self._pending.popleft()
                 self._counters["dropped_superseded"] += 1
                 self._monitor.warn("superseded", "optical flow cannot keep up: frames are being replaced by newer "
                                    "ones (count in /diagnostics)")
-            self._slot = msg
+            self._pending.append(msg)
             self._lock.notify()
 
     def _work(self) -> None:
         while True:
             with self._lock:
-                while self._slot is None and self._running:
+                while not self._pending and self._running:
                     self._lock.wait(0.5)
                 if not self._running:
                     return
-                msg, self._slot = self._slot, None
+                msg = self._pending.popleft()
                 stage = self._stage
             try:
                 self._process(stage, msg)

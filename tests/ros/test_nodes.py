@@ -69,6 +69,30 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         assert node._counters["dropped_superseded"] == 0
 
 
+def test_a_stalled_flow_worker_loses_no_kept_frame_until_two_are_waiting() -> None:
+    import threading
+
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        release, taken, processed = threading.Event(), threading.Event(), []
+
+        def slow_process(stage, msg) -> None:  # the first frame stalls the worker until released
+            processed.append(msg.header.stamp.nanosec)
+            taken.set()
+            release.wait(5.0)
+
+        node._process = slow_process
+        frames = [image_msg(NS + i * NS // 15, np.zeros((240, 320), np.uint8)) for i in range(4)]  # all kept
+        node._on_image(frames[0])
+        assert taken.wait(5.0)
+        for msg in frames[1:]:
+            node._on_image(msg)
+        assert node._counters["dropped_superseded"] == 1  # two wait; the fourth pushed out the oldest
+        release.set()
+        assert h.spin_until(lambda: len(processed) == 3, 5.0), processed
+        assert processed == [f.header.stamp.nanosec for f in (frames[0], frames[2], frames[3])]
+
+
 def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
     with ros() as h:
         node = h.add(OpticalFlowNode(context=h.context))
@@ -335,7 +359,7 @@ def stamp_ns_of(msg) -> int:
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
 
-def test_a_burst_of_frames_is_absorbed_newest_first() -> None:
+def test_a_burst_of_frames_is_absorbed_keeping_the_newest() -> None:
     with ros() as h:
         node = h.add(OpticalFlowNode(context=h.context))
         pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
@@ -345,7 +369,9 @@ def test_a_burst_of_frames_is_absorbed_newest_first() -> None:
             pub.publish(image_msg(20 * NS + i * NS // 15, frame))
         h.spin_until(lambda: False, 0.5)
         assert node._counters["frames"] <= 1 + 40
-        assert node._slot is None  # at most one frame is ever held, and it has been taken
+        assert not node._pending  # at most two frames are ever held, and they have been taken
+        # every frame received was decimated, processed or counted as superseded: none vanished
+        assert node._counters["dropped_superseded"] + node._stage.counters.frames == node._counters["frames"]
         before = node._stage.counters.frames
         pub.publish(image_msg(30 * NS, frame))  # the node still works after the burst
         assert h.spin_until(lambda: node._stage.counters.frames > before, 5.0)
