@@ -63,3 +63,21 @@ def test_an_output_path_that_cannot_be_written_is_one_clear_line(tmp_path: Path)
     blocked = cli("synth", str(tmp_path / "file" / "s"), "--trials", "1")
     assert blocked.returncode == 1 and "Traceback" not in blocked.stderr
     assert str(tmp_path / "file") in blocked.stderr
+
+
+@pytest.mark.parametrize(("argv", "model"), [([], None), (["--flow-method", "dis"], "carefulness_bilstm_dis"),
+                                             (["--flow-method", "dis", "--model", "m/x"], "m/x"),
+                                             (["--model", "m/y"], "m/y")])
+def test_run_gives_the_classifier_the_model_for_its_flow_method(argv: list[str], model: str | None) -> None:
+    from carefulness_ros.cli.graph_cmd import _options
+    from carefulness_ros.cli.main import build_parser
+
+    args = build_parser().parse_args(["run", *argv])
+    options = _options(args, ("optical_flow", "classifier"), [], {})
+    given = dict(options.node_params.get("classifier", []))
+    if model is None:
+        assert "model" not in given  # the node's own default: the Farnebäck model
+    else:
+        assert given["model"].endswith(model)
+    assert dict(options.node_params.get("optical_flow", [])).get("flow.method") == (
+        "dis" if "dis" in argv else None)
