@@ -19,6 +19,10 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
+class BenchError(Exception):
+    """A measurement could not be taken (a node failed, the graph never got ready, a peer process failed)."""
+
+
 def _proc_times(pid: int) -> tuple[float, int]:
     """(cpu seconds, rss bytes) of a process from /proc."""
     with open(f"/proc/{pid}/stat") as fh:
@@ -100,7 +104,7 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
     try:
         while time.monotonic() - t0 < 60:
             if launcher.failed:
-                raise RuntimeError(launcher.failed)
+                raise BenchError(launcher.failed)
             if label_sub.get_publisher_count() >= 1 and all(node.count_subscribers(t) >= 1 and
                                                             node.count_publishers(t) >= 1 for t in topics):
                 run.ready_s = time.monotonic() - t0
@@ -372,7 +376,7 @@ def _soak(node: Any, launcher: Any, minutes: float, seed: int) -> dict[str, Any]
         deadline = time.monotonic() + 60
         while pub.get_subscription_count() < 1 or node.count_publishers("carefulness/labels") < 1:
             if launcher.failed or time.monotonic() > deadline:
-                raise RuntimeError(launcher.failed or "graph not ready")
+                raise BenchError(launcher.failed or "graph not ready")
             time.sleep(0.05)
         time.sleep(3.0)  # the classifier imports torch after its topic appears
         total = minutes * 60.0
@@ -472,11 +476,15 @@ def _hop(size: int, reliable: bool, profile: Path | None, count: int, rate_hz: f
             ages.append((node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6)
 
         node.create_subscription(Image, "carefulness_bench/hop", on_msg, _hop_qos(reliable))
-        peer = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", str(size),
-                               "reliable" if reliable else "best_effort", str(count), str(rate_hz)],
-                              check=False, env=env, capture_output=True, text=True, timeout=120)
+        try:
+            peer = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", str(size),
+                                   "reliable" if reliable else "best_effort", str(count), str(rate_hz)],
+                                  check=False, env=env, capture_output=True, text=True, timeout=120)
+        except subprocess.TimeoutExpired:
+            raise BenchError("the publishing process did not finish within 120 s") from None
         if peer.returncode != 0:
-            raise RuntimeError(f"the publishing process failed: {peer.stderr.strip().splitlines()[-1:]}")
+            last = (peer.stderr.strip().splitlines() or ["no message"])[-1]
+            raise BenchError(f"the publishing process failed: {last}")
         time.sleep(0.5)  # the last messages in flight
     return {"bytes": size, "reliable": reliable, "profile": profile is not None, "sent": count,
             "delivered": len(ages), "median_ms": _pct(ages, 50), "p90_ms": _pct(ages, 90)}

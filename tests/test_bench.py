@@ -31,3 +31,25 @@ def test_the_table_shows_each_measure_with_its_target_and_the_stage_breakdown() 
     assert "21.0" in rows["of which: frame to V(t) sample [ms]"]
     assert "<= 2" in rows["classifier inference, median [ms]"]
     assert not any("live load" in r for r in rows)  # measures that were not run are not printed
+
+
+def test_a_measurement_that_cannot_be_taken_is_one_line_and_exit_1(monkeypatch, capsys) -> None:
+    from carefulness_ros import bench
+    from carefulness_ros.cli.main import run
+
+    def failing(**_: object) -> list:
+        raise bench.BenchError("the publishing process failed: no subscriber matched within 30 s")
+
+    monkeypatch.setattr(bench, "transport", failing)
+    assert run(["bench", "--transport"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "could not measure" in err and "no subscriber matched" in err
+
+
+def test_the_transport_peer_refuses_wrong_arguments_with_its_usage() -> None:
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", "10", "sometimes", "1",
+                             "15"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1 and "usage: python -m carefulness_ros.bench hop-publisher" in result.stderr

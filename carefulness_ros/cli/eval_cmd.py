@@ -243,6 +243,16 @@ def add_bench_parser(sub: Any) -> None:
 
 
 def run_bench_cmd(args: argparse.Namespace) -> int:
+    from carefulness_ros.bench import BenchError
+    from carefulness_ros.cli.main import UserError
+
+    try:
+        return _bench(args)
+    except BenchError as err:
+        raise UserError(f"the benchmark could not measure: {err}") from None
+
+
+def _bench(args: argparse.Namespace) -> int:
     from carefulness_ros.bench import format_bench, run_bench
     from carefulness_ros.cli.main import UserError
     from carefulness_ros.io.extract import find_bags

@@ -65,7 +65,7 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
         remaps.append((src, dst))
     if args.params is not None and not args.params.is_file():
         raise UserError(f"--params {args.params}: no such file")
-    if args.model is not None or args.flow_method not in (None, "farneback"):
+    if args.model is not None or args.flow_method:
         # DIS features need the model trained on them: the shipped one unless --model says otherwise
         node_params.setdefault("classifier", []).append(("model", str(model_for(args.flow_method, args.model))))
     if args.flow_method:
