@@ -81,18 +81,22 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
     node.create_subscription(MotionSegment, "carefulness/segments",
                              lambda msg: run.segment_latency_ms.append(age_ms(msg)), qos.STAGE)
 
+    stamps: list[int] = []  # of every V(t) sample; copied to run.velocity_stamps when the window ends
+
     def on_velocity(msg: Any) -> None:
         run.velocity_latency_ms.append(age_ms(msg))
-        run.velocity_stamps.append(stamp_ns(msg.header))
+        stamps.append(stamp_ns(msg.header))
 
     node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
+
+    latest: dict[str, int] = {}  # totals since each node started, from its last /diagnostics message
 
     def on_diagnostics(msg: Any) -> None:
         for status in msg.status:
             for part in ("optical flow", "camera source"):
                 if part in status.name:
                     counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
-                    run.flow_counters.update({f"{part}:{k}": v for k, v in counters.items()})
+                    latest.update({f"{part}:{k}": v for k, v in counters.items()})
 
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -114,8 +118,8 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         warm = time.monotonic()
         time.sleep(min(10.0, seconds / 4))  # warm-up excluded from CPU accounting
         start = {n: _proc_times(pid) for n, pid in pids.items()}
-        counters_at_start = dict(run.flow_counters)
-        run.velocity_stamps.clear()
+        counters_at_start = dict(latest)
+        stamps.clear()
         run.velocity_latency_ms.clear()
         begin = time.monotonic()
         samples = 0
@@ -126,10 +130,13 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
                 run.rss_mb.setdefault(n, []).append(_proc_times(pid)[1] / 1e6)
         elapsed = time.monotonic() - begin
         end = {n: _proc_times(pid) for n, pid in pids.items()}
+        # the window ends here: what arrives while the graph shuts down is not part of it
+        counters_at_end = dict(latest)
+        run.velocity_stamps = list(stamps)
         run.cpu_by_node = {n: (end[n][0] - start[n][0]) / elapsed for n in pids}
         run.cpu_fraction = sum(v for n, v in run.cpu_by_node.items() if n in PIPELINE)
         # counters over the measured window only (diagnostics carry totals since start)
-        run.flow_counters = {k: v - counters_at_start.get(k, 0) for k, v in run.flow_counters.items()}
+        run.flow_counters = {k: v - counters_at_start.get(k, 0) for k, v in counters_at_end.items()}
         run.seconds = elapsed + (begin - warm)
         run.window_s = elapsed
     finally:

@@ -53,3 +53,29 @@ def test_the_transport_peer_refuses_wrong_arguments_with_its_usage() -> None:
     result = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", "10", "sometimes", "1",
                              "15"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 1 and "usage: python -m carefulness_ros.bench hop-publisher" in result.stderr
+
+
+def test_the_live_counters_cover_the_measured_window_only(monkeypatch) -> None:
+    """Frames the flow node received, frames the camera published and V(t) samples are all counted over the
+    same window: the totals the nodes report while the graph shuts down (since their start, warm-up
+    included) must not leak into it."""
+    import time
+
+    from carefulness_ros.bench import live_run
+    from carefulness_ros.ros.launcher import Launcher
+
+    stop = Launcher.stop
+
+    def slow_stop(self: Launcher) -> None:  # the nodes keep reporting for a while after the window
+        time.sleep(2.5)
+        stop(self)
+
+    monkeypatch.setattr(Launcher, "stop", slow_stop)
+    run = live_run(6.0, model=None)
+    received = run.flow_counters["optical flow:frames"]
+    published = run.flow_counters["camera source:published"]
+    expected = run.window_s * 30
+    # the two nodes report once a second, at different moments: up to ~1 s (30 frames) apart
+    assert abs(received - published) <= 45, run.flow_counters
+    assert abs(published - expected) <= 45, (published, expected)
+    assert abs(len(run.velocity_stamps) - run.window_s * 15) <= 8, (len(run.velocity_stamps), run.window_s)

@@ -10,6 +10,7 @@ import numpy as np
 
 from carefulness_ros.core.config import field, validate
 from carefulness_ros.core.errors import ConfigError
+from carefulness_ros.core.flow import to_float32
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,7 @@ class VelocityStage:
     def moving_region(self, flow: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
         c = self.config
-        flow = np.asarray(flow, np.float32)  # no copy when update() already converted it
+        flow = to_float32(flow)  # no copy when update() already converted it
         magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])
         mask: np.ndarray = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
         if self._kernel is not None:
@@ -90,7 +91,7 @@ class VelocityStage:
     def update(self, stamp_ns: int, flow: np.ndarray, dt_s: float) -> VelocitySample:
         """Feed one flow field (px/s, float16 or float32) and the time between its frames."""
         self.counters.samples += 1
-        flow = np.asarray(flow, np.float32)  # OpenCV's magnitude and mean need float32
+        flow = to_float32(flow)  # OpenCV's magnitude and mean need float32
         if not np.isfinite(flow).all():
             self.counters.non_finite_flows += 1
             flow = np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)

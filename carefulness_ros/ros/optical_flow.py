@@ -23,7 +23,11 @@ from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import StageParameters, declare
 from carefulness_ros.ros.spin import main_for
 
-PENDING_FRAMES = 2  # kept (15 Hz) camera frames that may wait for the flow worker
+# Kept (15 Hz) camera frames that may wait for the flow worker. A camera (or its host) that stalls for a few
+# periods then delivers the frames it held back as one burst, faster than the worker can take them: measured,
+# a 160 ms stall upstream followed by 5 frames within 20 ms, 3 of them kept. Four absorb a stall of about
+# a quarter of a second; the worker then catches up at about twice real time.
+PENDING_FRAMES = 4
 
 
 def flow_to_bgr(flow: np.ndarray, full_scale: float = 200.0) -> np.ndarray:
@@ -57,8 +61,7 @@ class OpticalFlowNode(Node):
             self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, qos.CAMERA_IN)
         self._monitor = StageMonitor(self, "optical flow", self._all_counters)
         self._lock = threading.Condition()
-        # kept frames waiting for the worker: room for one stall of a frame period without losing a 15 Hz
-        # sample (depth 1 lost one on each stall over 66 ms); beyond that the oldest is dropped
+        # kept frames waiting for the worker (see PENDING_FRAMES); beyond that the oldest is dropped
         self._pending: deque[Any] = deque()
         self._running = True
         self._worker = threading.Thread(target=self._work, name="optical_flow", daemon=True)

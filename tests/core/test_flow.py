@@ -124,3 +124,23 @@ def test_the_stage_rounds_flow_to_half_floats_within_their_precision() -> None:
     exact = cv2.calcOpticalFlowFarneback(gray_a, gray_b, None, 0.5, 3, 15, 3, 5, 1.2, 0) / np.float32(sample.dt_s)
     error = np.abs(sample.flow.astype(np.float32) - exact)
     assert 0.0 < float(error.max()) <= float(np.abs(exact).max()) * 2.0**-11  # rounded, by half a unit at most
+
+
+def test_the_fast_half_float_conversions_round_exactly_as_numpy() -> None:
+    """to_half / to_float32 (OpenCV) must give numpy's bits, or offline features would drift from the model's."""
+    from carefulness_ros.core.flow import to_float32, to_half
+
+    every_half = np.arange(65536, dtype=np.uint16).view(np.float16).reshape(256, 128, 2)
+    assert np.array_equal(to_float32(every_half), every_half.astype(np.float32), equal_nan=True)
+    finite = every_half.astype(np.float32).ravel()
+    finite = finite[np.isfinite(finite)]
+    ordered = np.sort(finite)
+    candidates = np.concatenate([finite, np.nextafter(finite, np.float32(np.inf)),
+                                 np.nextafter(finite, np.float32(-np.inf)),
+                                 (ordered[:-1] + ordered[1:]) / 2,  # ties: round to even
+                                 np.array([65519.0, 65520.0, 1e6, -1e6, np.inf, -np.inf, np.nan, -0.0, 1e-9],
+                                          np.float32)]).astype(np.float32)
+    field = candidates[: candidates.size // 2 * 2].reshape(-1, 1, 2)
+    with np.errstate(over="ignore"):
+        expected = field.astype(np.float16)
+    assert np.array_equal(to_half(field).view(np.uint16), expected.view(np.uint16))

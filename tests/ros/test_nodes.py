@@ -69,9 +69,12 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         assert node._counters["dropped_superseded"] == 0
 
 
-def test_a_stalled_flow_worker_loses_no_kept_frame_until_two_are_waiting() -> None:
+def test_a_stalled_flow_worker_loses_no_kept_frame_until_its_queue_is_full() -> None:
     import threading
 
+    from carefulness_ros.ros.optical_flow import PENDING_FRAMES
+
+    assert PENDING_FRAMES >= 3  # a burst of 3 kept frames after an upstream stall was measured
     with ros() as h:
         node = h.add(OpticalFlowNode(context=h.context))
         release, taken, processed = threading.Event(), threading.Event(), []
@@ -82,15 +85,18 @@ def test_a_stalled_flow_worker_loses_no_kept_frame_until_two_are_waiting() -> No
             release.wait(5.0)
 
         node._process = slow_process
-        frames = [image_msg(NS + i * NS // 15, np.zeros((240, 320), np.uint8)) for i in range(4)]  # all kept
+        # all kept: one taken by the worker, PENDING_FRAMES waiting, and one more
+        frames = [image_msg(NS + i * NS // 15, np.zeros((240, 320), np.uint8)) for i in range(PENDING_FRAMES + 2)]
         node._on_image(frames[0])
         assert taken.wait(5.0)
-        for msg in frames[1:]:
+        for msg in frames[1:-1]:
             node._on_image(msg)
-        assert node._counters["dropped_superseded"] == 1  # two wait; the fourth pushed out the oldest
+        assert node._counters["dropped_superseded"] == 0  # a full queue has lost nothing yet
+        node._on_image(frames[-1])
+        assert node._counters["dropped_superseded"] == 1  # the last one pushed out the oldest waiting
         release.set()
-        assert h.spin_until(lambda: len(processed) == 3, 5.0), processed
-        assert processed == [f.header.stamp.nanosec for f in (frames[0], frames[2], frames[3])]
+        assert h.spin_until(lambda: len(processed) == PENDING_FRAMES + 1, 5.0), processed
+        assert processed == [f.header.stamp.nanosec for f in (frames[0], *frames[2:])]
 
 
 def test_optical_flow_node_counts_malformed_images_and_keeps_running() -> None:
@@ -369,7 +375,7 @@ def test_a_burst_of_frames_is_absorbed_keeping_the_newest() -> None:
             pub.publish(image_msg(20 * NS + i * NS // 15, frame))
         h.spin_until(lambda: False, 0.5)
         assert node._counters["frames"] <= 1 + 40
-        assert not node._pending  # at most two frames are ever held, and they have been taken
+        assert not node._pending  # at most PENDING_FRAMES are ever held, and they have been taken
         # every frame received was decimated, processed or counted as superseded: none vanished
         assert node._counters["dropped_superseded"] + node._stage.counters.frames == node._counters["frames"]
         before = node._stage.counters.frames
