@@ -281,7 +281,8 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
                                 "flow_node_frames_received": flow.get("optical flow:frames"),
                                 "flow_node_dropped_superseded": flow.get("optical flow:dropped_superseded"),
                                 "rss_mb_last": {n: v[-1] for n, v in rss.items()},
-                                "rss_growth_mb_after_warmup": growth}
+                                "rss_growth_mb_after_warmup": growth,
+                                "rss_mb_series": rss}  # 20 samples over the window, per node
     if bags:
         log(f"offline: {len(bags)} bags on {workers} workers, Farneback and DIS ...")
         results["offline"] = {"farneback": offline_throughput(bags, workers, "farneback"),
@@ -294,6 +295,8 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
 
 
 def format_bench(r: dict[str, Any]) -> str:
+    from carefulness_ros.ros.launcher import PIPELINE
+
     def f(x: Any, spec: str = ".1f") -> str:
         return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
@@ -320,8 +323,10 @@ def format_bench(r: dict[str, Any]) -> str:
                   f"received {load.get('flow_node_frames_received')}, dropped "
                   f"{load.get('flow_node_dropped_superseded')}"),
                  ("live load: RSS growth after warm-up [MB]",
-                  f(max(load["rss_growth_mb_after_warmup"].values(), default=0.0)), "flat",
-                  ", ".join(f"{k} {v:.0f}" for k, v in load["rss_mb_last"].items()) + " MB at the end")]
+                  f(max((v for k, v in load["rss_growth_mb_after_warmup"].items() if k in PIPELINE), default=0.0)),
+                  "flat", "largest of the pipeline nodes; over the last 3/4 of the window: " + ", ".join(
+                      f"{k} {v:+.1f}" for k, v in load["rss_growth_mb_after_warmup"].items()) + "; at the end " +
+                  ", ".join(f"{k} {v:.0f}" for k, v in load["rss_mb_last"].items()) + " MB")]
     if "offline" in r:
         for method, o in r["offline"].items():
             rows += [(f"offline {method}: real-time factor", f(o["realtime_factor"]) + "x", ">= 4x" if method ==

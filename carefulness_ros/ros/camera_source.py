@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,9 @@ from carefulness_ros.ros.params import declare
 from carefulness_ros.ros.spin import StartupError, main_for
 
 MAX_CATCH_UP_FRAMES = 15  # a stall longer than this (half a second at 30 fps) skips frames instead
+# The next synthetic session (its plan and its rendered scene) is built this long before it starts, on a
+# thread of its own: built on the timer, it stalled the stream for about 150 ms at every session change.
+PREPARE_AHEAD_S = 10.0
 
 
 class CameraSourceNode(Node):
@@ -65,12 +69,17 @@ class CameraSourceNode(Node):
                                                     seed * 1000 + i)
         self._renderer_type = SessionRenderer
         self._last_grid_ns: int | None = None  # the timer period the last frame belongs to
-        self._new_session(self.get_clock().now().nanoseconds)
+        self._preparer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="next_session")
+        self._next_session: Future[Any] | None = None
+        self._new_session(self.get_clock().now().nanoseconds, self._build_session(0))
         self._timer = self.create_timer(1.0 / self._fps, self._tick_synthetic)
 
-    def _new_session(self, t0_ns: int) -> None:
-        plan = self._plan_factory(self._session_index)
-        self._renderer = self._renderer_type(plan, jpeg_quality=0)
+    def _build_session(self, index: int) -> tuple[Any, Any]:
+        plan = self._plan_factory(index)
+        return plan, self._renderer_type(plan, jpeg_quality=0)
+
+    def _new_session(self, t0_ns: int, built: tuple[Any, Any]) -> None:
+        plan, self._renderer = built
         self._t0_ns = t0_ns
         self._pending = sorted(plan.movements, key=lambda m: m.end_s)
         self._info = plan.camera.camera_info()
@@ -107,9 +116,14 @@ class CameraSourceNode(Node):
 
     def _render(self, grid_ns: int, period_ns: int) -> None:
         """Render and publish the frame captured at `grid_ns`."""
-        if (grid_ns - self._t0_ns) / 1e9 >= self._renderer.plan.duration_s:
+        remaining_s = self._renderer.plan.duration_s - (grid_ns - self._t0_ns) / 1e9
+        if remaining_s <= PREPARE_AHEAD_S and self._next_session is None:
+            self._next_session = self._preparer.submit(self._build_session, self._session_index + 1)
+        if remaining_s <= 0:
             self._session_index += 1
-            self._new_session(grid_ns)
+            pending, self._next_session = self._next_session, None
+            # ready long before, as a rule (a session shorter than PREPARE_AHEAD_S waits for it here)
+            self._new_session(grid_ns, pending.result() if pending else self._build_session(self._session_index))
         t_s = (grid_ns - self._t0_ns) / 1e9
         started = time.perf_counter_ns()
         frame = self._renderer.frame(t_s)
@@ -237,6 +251,9 @@ class CameraSourceNode(Node):
         self._published += 1
 
     def close(self) -> None:
+        preparer = getattr(self, "_preparer", None)
+        if preparer is not None:
+            preparer.shutdown(wait=True, cancel_futures=True)
         reader = getattr(self, "_bag_reader", None)
         if reader is not None:
             reader.close()

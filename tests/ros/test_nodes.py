@@ -361,6 +361,35 @@ def test_the_synthetic_camera_renders_frames_its_timer_missed_and_skips_after_a_
         assert node._behind >= MAX_CATCH_UP_FRAMES + 5 and node._caught_up == caught_up
 
 
+def test_the_synthetic_camera_builds_its_next_session_off_the_timer() -> None:
+    """Building a session's scene takes ~150 ms; on the timer thread it stalled the stream at every change."""
+    import dataclasses
+    import threading
+
+    from carefulness_ros.ros.camera_source import CameraSourceNode
+
+    with ros(["test", "--ros-args", "-p", "fps:=30.0"]) as h:
+        images = h.collect(Image, "camera/image_raw", qos.CAMERA_IN, wait=False)
+        node = h.add(CameraSourceNode(context=h.context))
+        assert h.spin_until(lambda: len(images) >= 3, 10.0)
+        built_on: list[str] = []
+        build = node._build_session
+
+        def recording_build(index: int):
+            built_on.append(threading.current_thread().name)
+            return build(index)
+
+        node._build_session = recording_build
+        elapsed_s = (node.get_clock().now().nanoseconds - node._t0_ns) / NS
+        plan = node._renderer.plan
+        node._renderer.plan = dataclasses.replace(plan, duration_s=elapsed_s + 1.0)  # ends in a second
+        assert h.spin_until(lambda: node._session_index == 1, 10.0)
+        count = len(images)
+        assert h.spin_until(lambda: len(images) >= count + 5, 5.0)  # the new session streams
+        assert node._renderer.plan is not plan and len(built_on) == 1
+        assert built_on[0].startswith("next_session") and built_on[0] != threading.current_thread().name
+
+
 def stamp_ns_of(msg) -> int:
     return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
 
