@@ -282,7 +282,7 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
                                 "flow_node_dropped_superseded": flow.get("optical flow:dropped_superseded"),
                                 "rss_mb_last": {n: v[-1] for n, v in rss.items()},
                                 "rss_growth_mb_after_warmup": growth,
-                                "rss_mb_series": rss}  # 20 samples over the window, per node
+                                "rss_mb_series": rss}  # per node, sampled every min(10 s, window / 20)
     if bags:
         log(f"offline: {len(bags)} bags on {workers} workers, Farneback and DIS ...")
         results["offline"] = {"farneback": offline_throughput(bags, workers, "farneback"),

@@ -74,12 +74,13 @@ class CameraSourceNode(Node):
         self._new_session(self.get_clock().now().nanoseconds, self._build_session(0))
         self._timer = self.create_timer(1.0 / self._fps, self._tick_synthetic)
 
-    def _build_session(self, index: int) -> tuple[Any, Any]:
-        plan = self._plan_factory(index)
-        return plan, self._renderer_type(plan, jpeg_quality=0)
+    def _build_session(self, index: int) -> Any:
+        """The renderer of session `index` (its plan and its scene): about 100 ms of work."""
+        return self._renderer_type(self._plan_factory(index), jpeg_quality=0)
 
-    def _new_session(self, t0_ns: int, built: tuple[Any, Any]) -> None:
-        plan, self._renderer = built
+    def _new_session(self, t0_ns: int, renderer: Any) -> None:
+        self._renderer = renderer
+        plan = renderer.plan
         self._t0_ns = t0_ns
         self._pending = sorted(plan.movements, key=lambda m: m.end_s)
         self._info = plan.camera.camera_info()
