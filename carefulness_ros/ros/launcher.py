@@ -19,7 +19,12 @@ from dataclasses import dataclass, field
 
 PIPELINE = ("optical_flow", "velocity", "segmentation", "classifier")
 ALL_NODES = ("camera_source", *PIPELINE)
-STARTUP_WINDOW_S = 3.0  # a node exiting with status 1 this soon after start cannot start at all
+# Exit status of a node process that could not start (bad parameter, missing model): sysexits' EX_CONFIG.
+# The launcher stops the graph on it instead of restarting the node, however long the start took.
+EXIT_CANNOT_START = 78
+# A node exiting with EXIT_CANNOT_START could not start; one exiting with status 1 (an uncaught exception, a
+# broken install) this soon after its start is taken to be unable to start as well.
+STARTUP_WINDOW_S = 3.0
 STOP_TIMEOUT_S = 2.5
 
 
@@ -114,8 +119,8 @@ class Launcher:
                 code = proc.returncode
                 if self._stopping.is_set():
                     return
-                if code == 1 and time.monotonic() - p.started < STARTUP_WINDOW_S:
-                    self.failed = f"{p.name} could not start (exit status 1; its message is above)"
+                if code == EXIT_CANNOT_START or (code == 1 and time.monotonic() - p.started < STARTUP_WINDOW_S):
+                    self.failed = f"{p.name} could not start (exit status {code}; its message is above)"
                     self._log(f"[launcher] {self.failed}; stopping the graph")
                     self._stopping.set()
                     threading.Thread(target=self.stop, daemon=True).start()
@@ -166,7 +171,8 @@ def run_single_process(options: GraphOptions) -> int:
     for name in options.nodes:  # per-node parameters become node-scoped in one process
         for pname, value in options.node_params.get(name, []):
             args += ["-p", f"{name}:{pname}:={value}"]
-    return run_nodes(factories, args)
+    code = run_nodes(factories, args)
+    return 1 if code == EXIT_CANNOT_START else code  # the command's status for a problem the user can fix
 
 
 def run_graph(options: GraphOptions, duration: float | None = None) -> int:

@@ -13,10 +13,11 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from carefulness_ros.core.errors import CoreError
+from carefulness_ros.ros.launcher import EXIT_CANNOT_START
 
 
 class StartupError(Exception):
-    """A node cannot start (bad parameter, missing model); printed as one line, exit status 1."""
+    """A node cannot start (bad parameter, missing model); printed as one line, exit EXIT_CANNOT_START."""
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:
@@ -24,11 +25,13 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     rclpy.init(args=list(args) if args is not None else sys.argv)
     nodes: list[Node] = []
     executor = SingleThreadedExecutor()
+    started = False
     try:
         for factory in factories:
             node = factory()
             nodes.append(node)
             executor.add_node(node)
+        started = True
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -36,7 +39,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         if not rclpy.ok():
             return 0  # a callback cut short by shutdown, not a startup problem
         print(f"carefulness: {err}", file=sys.stderr)
-        return 1
+        return 1 if started else EXIT_CANNOT_START
     except Exception:
         # SIGTERM/SIGINT shut the context down from the signal handler; a callback that was publishing at
         # that moment fails with "context invalid". That is the shutdown, not an error; anything else is.

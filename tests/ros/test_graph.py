@@ -101,6 +101,27 @@ def test_a_node_that_cannot_start_stops_the_graph_with_a_reason(tmp_path: Path) 
     assert "classifier could not start" in result.stdout + result.stderr
 
 
+def test_a_node_that_cannot_start_stops_the_graph_however_slowly_it_failed(tmp_path: Path, monkeypatch) -> None:
+    """The classifier imports torch before it finds the model missing: on a slow machine that takes longer
+    than the launcher's startup window, and the node must still not be restarted over and over."""
+    from carefulness_ros.ros import launcher as launcher_module
+
+    monkeypatch.setattr(launcher_module, "STARTUP_WINDOW_S", 0.0)  # every exit is "late"
+    lines: list[str] = []
+    graph = Launcher(GraphOptions(nodes=("classifier",),
+                                  node_params={"classifier": [("model", str(tmp_path / "nope"))]}), log=lines.append)
+    graph.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not graph.failed and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        graph.stop()
+    assert graph.failed == "classifier could not start (exit status 78; its message is above)", lines
+    assert graph.processes[0].restarts == 0
+    assert any("nope.json is missing" in line for line in lines), lines
+
+
 def test_nodes_do_not_outlive_a_killed_launcher(random_model: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "carefulness_ros.cli", "run", "--model", str(random_model)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
