@@ -88,7 +88,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     model = model_for(args.flow_method, args.model)
     classifier = CarefulnessClassifier(model)
-    trained_on = classifier.model.card.get("features", {}).get("flow_method", "farneback")
+    trained_on = classifier.model.flow_method
     if trained_on != args.flow_method:
         print(f"carefulness evaluate: warning: the model was trained on {trained_on} flow, evaluating with "
               f"{args.flow_method}; expect poor labels (train one with --flow-method {args.flow_method})",

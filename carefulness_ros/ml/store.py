@@ -32,6 +32,11 @@ class LoadedModel:
     def short_hash(self) -> str:
         return self.sha256[:16]
 
+    @property
+    def flow_method(self) -> str:
+        """The optical-flow method its training features were computed with (cards before DIS: farneback)."""
+        return str(self.card.get("features", {}).get("flow_method", "farneback"))
+
 
 def paths_for(path: Path) -> tuple[Path, Path]:
     """(weights, card) for a model given as NAME, NAME.safetensors or NAME.json."""

@@ -41,9 +41,8 @@ class ClassifierNode(Node):
         self._monitor = StageMonitor(self, "classifier", lambda: {"labels": self._labels,
                                                                   "invalid_segments": self._invalid})
         self._classifier.predict_batch([np.ones(15, np.float32)])  # warm up so the first label is as fast as the rest
-        flow = self._classifier.model.card.get("features", {}).get("flow_method", "farneback")
         self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready; it expects "
-                               f"{flow} flow (optical_flow's flow.method)")
+                               f"{self._classifier.model.flow_method} flow (optical_flow's flow.method)")
 
     def _on_segment(self, msg: MotionSegment) -> None:
         t0 = time.perf_counter()

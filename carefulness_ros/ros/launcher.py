@@ -19,11 +19,10 @@ from dataclasses import dataclass, field
 
 PIPELINE = ("optical_flow", "velocity", "segmentation", "classifier")
 ALL_NODES = ("camera_source", *PIPELINE)
-# Exit status of a node process that could not start (bad parameter, missing model): sysexits' EX_CONFIG.
-# The launcher stops the graph on it instead of restarting the node, however long the start took.
+# A node process that could not start (bad parameter, missing model) exits with sysexits' EX_CONFIG; the
+# launcher then stops the graph instead of restarting it, however long the start took. Status 1 (an uncaught
+# exception, a broken install) within STARTUP_WINDOW_S of the start is taken the same way.
 EXIT_CANNOT_START = 78
-# A node exiting with EXIT_CANNOT_START could not start; one exiting with status 1 (an uncaught exception, a
-# broken install) this soon after its start is taken to be unable to start as well.
 STARTUP_WINDOW_S = 3.0
 STOP_TIMEOUT_S = 2.5
 
