@@ -15,7 +15,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from carefulness_ros.eval.offline import BagOutcome
 from carefulness_ros.eval.results import LabelledSegment
 from carefulness_ros.io.annotations import read_csv
-from carefulness_ros.io.bags import COMPRESSED, ReadReport, choose_image_topic, open_reader, read_annotations
+from carefulness_ros.io.bags import (
+    COMPRESSED,
+    ReadReport,
+    choose_image_topic,
+    first_frame_stamp,
+    open_reader,
+    read_annotations,
+)
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.images import stamp_ns, time_ns
 from carefulness_ros.io.typestore import typestore
@@ -27,18 +34,6 @@ from carefulness_ros.ros.spin import spinning
 GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments")
 READY_TIMEOUT_S = 30.0
 SETTLE_S = 3.0
-
-
-def _first_stamp(bag: Path, topic: str) -> int:
-    reader = open_reader(bag)
-    try:
-        connections = [c for c in reader.connections if c.topic == topic]
-        for c, _, raw in reader.messages(connections=connections):
-            msg: Any = reader.deserialize(raw, c.msgtype)
-            return stamp_ns(msg.header)
-    finally:
-        reader.close()
-    raise BagError(f"{bag}: the image topic {topic} has no messages")
 
 
 @dataclass
@@ -58,9 +53,9 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     try:
         image_topic, image_type = choose_image_topic(reader, bag, topic)
         truth = read_annotations(reader)
+        first = first_frame_stamp(reader, bag, image_topic)
     finally:
         reader.close()
-    first = _first_stamp(bag, image_topic)
     compressed = image_type == COMPRESSED
     params: dict[str, list[tuple[str, str]]] = {
         "optical_flow": [("image_transport", "compressed" if compressed else "raw")]}

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterator
+import struct
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,10 +36,16 @@ class ReadReport:
     read: int = 0
     undecodable: int = 0
     error: str = ""
+    notes: list[str] = field(default_factory=list)  # how the bag was read where it differs from the rule
 
     @property
     def partial(self) -> bool:
         return bool(self.error) or self.undecodable > 0
+
+    def note(self, text: str) -> None:
+        """Record something the user should know about the reading (once, however often it is said)."""
+        if text not in self.notes:
+            self.notes.append(text)
 
     def summary(self) -> str:
         text = f"{self.path}: read {self.read} of {self.expected} messages on {self.topic}"
@@ -46,7 +53,7 @@ class ReadReport:
             text += f", {self.undecodable} could not be decoded"
         if self.error:
             text += f"; stopped: {self.error}"
-        return text
+        return text + "".join(f"; {note}" for note in self.notes)
 
 
 def _describe(err: BaseException) -> str:
@@ -116,54 +123,150 @@ def open_reader(path: Path) -> AnyReader:
     return reader
 
 
+def messages_of(reader: AnyReader, connections: Iterable[Any]) -> Iterator[tuple[Any, int, bytes]]:
+    """(connection, log time, raw) of these connections only: none for an empty list, where rosbags'
+    messages() would yield every connection of the bag."""
+    wanted = list(connections)
+    if wanted:
+        yield from reader.messages(connections=wanted)
+
+
 def image_topics(reader: AnyReader) -> list[tuple[str, str]]:
-    return sorted((c.topic, c.msgtype) for c in reader.connections if c.msgtype in IMAGE_TYPES)
+    return sorted({(c.topic, c.msgtype) for c in reader.connections if c.msgtype in IMAGE_TYPES})
+
+
+def message_count(reader: AnyReader, topic: str) -> int:
+    return sum(c.msgcount for c in reader.connections if c.topic == topic)
 
 
 def choose_image_topic(reader: AnyReader, path: Path, topic: str | None) -> tuple[str, str]:
-    """The topic to read frames from: the one given, or the only image topic of the bag."""
+    """The topic to read frames from: the one given, or the only image topic of the bag holding messages."""
     topics = image_topics(reader)
+    listing = ", ".join(f"{t} ({message_count(reader, t)} messages)" for t, _ in topics) or "none"
     if topic is not None:
-        for name, kind in topics:
-            if name == topic:
-                return name, kind
-        known = ", ".join(t for t, _ in topics) or "none"
-        raise BagError(f"{path}: has no image topic {topic!r} (image topics: {known})")
-    if len(topics) != 1:
-        listing = ", ".join(t for t, _ in topics) or "none"
-        raise BagError(f"{path}: {len(topics)} image topics ({listing}); choose one with --image-topic")
-    return topics[0]
+        chosen = [(name, kind) for name, kind in topics if name == topic]
+        if not chosen:
+            raise BagError(f"{path}: has no image topic {topic!r} (image topics: {listing})")
+        if len(chosen) > 1:
+            raise BagError(f"{path}: the topic {topic} carries both {' and '.join(k for _, k in chosen)}; "
+                           "this bag cannot be read as one camera")
+        if message_count(reader, topic) == 0:
+            raise BagError(f"{path}: the image topic {topic} holds no messages (image topics: {listing}); "
+                           "choose one with messages with --image-topic")
+        return chosen[0]
+    filled = [(name, kind) for name, kind in topics if message_count(reader, name) > 0]
+    if not filled:
+        raise BagError(f"{path}: no image topic holds messages (image topics: {listing}); "
+                       "record a sensor_msgs/Image or CompressedImage topic")
+    if len(filled) > 1:
+        raise BagError(f"{path}: {len(filled)} image topics hold messages ({listing}); "
+                       "choose one with --image-topic")
+    return filled[0]
+
+
+NOTABLE_OFFSET_NS = 1_000_000_000  # header stamps further than this from the log times are worth a note
+
+
+class FrameClock:
+    """The one place a camera frame's time is chosen: its header stamp while the header stamps are usable
+    (non-zero and increasing), else its log time.
+
+    After a fallback the log times are shifted to continue from the last usable header stamp, so time runs
+    on without a jump. Header stamps seconds away from the log times (a camera clock that is not the
+    recorder's) are kept, as the live graph sees them, and the offset is noted once.
+    """
+
+    def __init__(self, topic: str, report: ReadReport) -> None:
+        self.topic, self.report = topic, report
+        self.from_log = False
+        self._frames = 0
+        self._last_header: int | None = None
+        self._last_log = 0
+        self._shift = 0  # added to log times after a fallback
+
+    def stamp(self, header_ns: int, log_ns: int) -> int:
+        self._frames += 1
+        if not self.from_log:
+            last = self._last_header
+            if header_ns > 0 and (last is None or header_ns > last):
+                if last is None and abs(log_ns - header_ns) >= NOTABLE_OFFSET_NS:
+                    ahead = "ahead of" if header_ns > log_ns else "behind"
+                    self.report.note(f"the header stamps of {self.topic} are {abs(log_ns - header_ns) / 1e9:.2f} s "
+                                     f"{ahead} the log times (another clock); the header stamps are used")
+                self._last_header, self._last_log = header_ns, log_ns
+                return header_ns
+            self.from_log = True
+            why = "are zero" if header_ns <= 0 else ("repeat" if header_ns == last else "go backwards")
+            self.report.note(f"the header stamps of {self.topic} {why} from frame {self._frames} on, so frames "
+                             "are timed by the bag's log times from there")
+            if last is not None:
+                self._shift = last - self._last_log
+        return log_ns + self._shift
+
+
+# CDR: a 4-byte encapsulation header, then the message; a std_msgs/Header's stamp (int32 sec, uint32 nanosec)
+# comes first in sensor_msgs/Image and CompressedImage.
+_CDR_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}
+
+
+def raw_header_stamp(raw: bytes | memoryview) -> int | None:
+    """Header stamp [ns] of a serialized message that starts with a std_msgs/Header, without deserializing it."""
+    order = _CDR_ORDER.get(bytes(raw[:2]))
+    if order is None or len(raw) < 12:
+        return None
+    sec, nanosec = struct.unpack_from(f"{order}iI", raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def with_header_stamp(raw: bytes | memoryview, ns: int) -> bytes:
+    """A copy of a serialized message starting with a std_msgs/Header, its stamp set to `ns`."""
+    order = _CDR_ORDER.get(bytes(raw[:2]))
+    if order is None or len(raw) < 12:
+        raise BagError("a message to restamp is not little- or big-endian CDR with a header")
+    out = bytearray(raw)
+    struct.pack_into(f"{order}iI", out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+    return bytes(out)
 
 
 @dataclass
 class Frame:
-    stamp_ns: int
+    stamp_ns: int  # chosen by FrameClock
     msg: Any  # rosbags sensor_msgs Image or CompressedImage
+    log_ns: int = 0
 
 
 def iter_frames(reader: AnyReader, topic: str, report: ReadReport) -> Iterator[Frame]:
-    """Frames of `topic` in log order, stamped from their headers; damage is recorded in `report`."""
+    """Frames of `topic` in log order, timed by FrameClock; damage is recorded in `report`."""
     connections = [c for c in reader.connections if c.topic == topic]
     report.topic = topic
     report.expected = sum(c.msgcount for c in connections)
+    clock = FrameClock(topic, report)
     try:
-        for connection, _, raw in reader.messages(connections=connections):
+        for connection, log_ns, raw in messages_of(reader, connections):
             try:
                 msg: Any = reader.deserialize(raw, connection.msgtype)
+                header_ns = stamp_ns(msg.header)
             except Exception:  # a damaged record: count it, keep reading
                 report.undecodable += 1
                 continue
             report.read += 1
-            yield Frame(stamp_ns(msg.header), msg)
+            yield Frame(clock.stamp(header_ns, log_ns), msg, log_ns)
     except Exception as err:  # damage past this point (truncation, sqlite corruption)
         report.error = _describe(err)
 
 
+def first_frame_stamp(reader: AnyReader, path: Path, topic: str) -> int:
+    """The time FrameClock gives the first frame of `topic` (the origin of annotation CSV times)."""
+    for frame in iter_frames(reader, topic, ReadReport(path)):
+        return frame.stamp_ns
+    raise BagError(f"{path}: the image topic {topic} has no readable messages")
+
+
 def read_annotations(reader: AnyReader) -> list[Annotation]:
-    """MovementAnnotation messages of the bag (any topic), in time order."""
+    """MovementAnnotation messages of the bag (any topic), in time order; none when it has no such topic."""
     connections = [c for c in reader.connections if c.msgtype == ANNOTATION]
     out = []
-    for connection, _, raw in reader.messages(connections=connections):
+    for connection, _, raw in messages_of(reader, connections):
         m: Any = reader.deserialize(raw, connection.msgtype)
         out.append(Annotation(time_ns(m.start), time_ns(m.end), kind_name(m.kind), label_name(m.label),
                               m.subject_id, m.scenario))

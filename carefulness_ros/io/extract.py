@@ -23,7 +23,7 @@ from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames,
 from carefulness_ros.io.errors import BagError, ImageError
 from carefulness_ros.io.images import message_to_gray
 
-CACHE_VERSION = "4"  # 4: flow rounded to float16 by the stage
+CACHE_VERSION = "5"  # 4: flow rounded to float16 by the stage; 5: frames timed by io.bags.FrameClock
 
 
 @dataclass

@@ -13,7 +13,16 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from carefulness_ros.io.bags import CAMERA_INFO, IMAGE_TYPES, ReadReport, open_reader
+from carefulness_ros.io.bags import (
+    CAMERA_INFO,
+    IMAGE_TYPES,
+    FrameClock,
+    ReadReport,
+    messages_of,
+    open_reader,
+    raw_header_stamp,
+    with_header_stamp,
+)
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import to_time
@@ -62,10 +71,19 @@ class BagPlayer(Node):
         if unknown:
             self.get_logger().warning(f"not playing topics of unknown types: {', '.join(unknown)}")
         self._connections = [c for c in self._connections if c.topic in self._bag_publishers]
+        if not self._connections:
+            raise BagError(f"{path}: no topic to play has a message type installed here ({', '.join(unknown)})")
         self._clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
         self._on_published = on_published
         self.report = ReadReport(path, topic=", ".join(sorted(self._bag_publishers)))
         self.report.expected = sum(c.msgcount for c in self._connections)
+        if self.report.expected == 0:
+            raise BagError(f"{path}: {self.report.topic} hold no messages; there is nothing to play")
+        for name in sorted({c.topic for c in self._connections}):
+            if sum(c.msgcount for c in self._connections if c.topic == name) == 0:
+                self.report.note(f"{name} holds no messages")
+        self._images = {c.topic for c in self._connections if c.msgtype in IMAGE_TYPES}
+        self._noted = 0
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -74,10 +92,22 @@ class BagPlayer(Node):
         return self._bag_publishers[topic]
 
     def publish_first(self) -> None:
-        """Publish the bag's first message once (to prime a best-effort link before playback)."""
-        for connection, _, raw in self._reader.messages(connections=self._connections):
-            self._bag_publishers[connection.topic].publish(bytes(raw))
+        """Publish the bag's first message once (to prime a best-effort link before playback), stamped as
+        playback will stamp it."""
+        clocks = {t: FrameClock(t, ReadReport(self.path)) for t in self._images}
+        for connection, t_ns, raw in messages_of(self._reader, self._connections):
+            self._bag_publishers[connection.topic].publish(self._restamped(clocks, connection.topic, t_ns, raw))
             return
+
+    def _restamped(self, clocks: dict[str, FrameClock], topic: str, t_ns: int, raw: bytes) -> bytes:
+        """The message as published: camera frames carry the stamp FrameClock chooses (their header stamp
+        unless those are zero or go backwards, so the live stages can time them)."""
+        clock = clocks.get(topic)
+        header_ns = raw_header_stamp(raw) if clock is not None else None
+        if clock is None or header_ns is None:
+            return bytes(raw)
+        stamp = clock.stamp(header_ns, t_ns)
+        return bytes(raw) if stamp == header_ns else with_header_stamp(raw, stamp)
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._play, name="bag_player", daemon=True)
@@ -97,7 +127,8 @@ class BagPlayer(Node):
 
     def _play_once(self) -> None:
         start_wall, start_bag = None, None
-        for connection, t_ns, raw in self._reader.messages(connections=self._connections):
+        clocks = {t: FrameClock(t, self.report) for t in self._images}  # each pass of a loop starts afresh
+        for connection, t_ns, raw in messages_of(self._reader, self._connections):
             if self._stop.is_set():
                 return
             if start_wall is None:
@@ -106,12 +137,16 @@ class BagPlayer(Node):
             delay = due - time.monotonic()
             if delay > 0 and self._stop.wait(delay):
                 return
-            self._bag_publishers[connection.topic].publish(bytes(raw))
+            sent = self._restamped(clocks, connection.topic, t_ns, raw)
+            self._bag_publishers[connection.topic].publish(sent)
             self.report.read += 1
+            while self._noted < len(self.report.notes):  # said once, as it happens
+                self.get_logger().warning(self.report.notes[self._noted])
+                self._noted += 1
             if self._clock_pub is not None:
                 self._clock_pub.publish(Clock(clock=to_time(t_ns)))
             if self._on_published is not None:
-                self._on_published(connection.msgtype, raw, time.monotonic())
+                self._on_published(connection.msgtype, sent, time.monotonic())
 
     def close(self) -> None:
         self._stop.set()
