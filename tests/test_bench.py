@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import re
 
-from carefulness_ros.bench import format_bench, lost_samples
+from carefulness_ros.benchmark.graph import lost_samples
+from carefulness_ros.benchmark.report import format_bench
 
 PERIOD = 66_666_667
 
@@ -34,13 +35,14 @@ def test_the_table_shows_each_measure_with_its_target_and_the_stage_breakdown() 
 
 
 def test_a_measurement_that_cannot_be_taken_is_one_line_and_exit_1(monkeypatch, capsys) -> None:
-    from carefulness_ros import bench
+    from carefulness_ros.benchmark import transport
+    from carefulness_ros.benchmark.errors import BenchError
     from carefulness_ros.cli.main import run
 
     def failing(**_: object) -> list:
-        raise bench.BenchError("the publishing process failed: no subscriber matched within 30 s")
+        raise BenchError("the publishing process failed: no subscriber matched within 30 s")
 
-    monkeypatch.setattr(bench, "transport", failing)
+    monkeypatch.setattr(transport, "measure_transport", failing)
     assert run(["bench", "--transport"]) == 1
     err = capsys.readouterr().err
     assert err.strip().count("\n") == 0 and "could not measure" in err and "no subscriber matched" in err
@@ -50,9 +52,9 @@ def test_the_transport_peer_refuses_wrong_arguments_with_its_usage() -> None:
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-m", "carefulness_ros.bench", "hop-publisher", "10", "sometimes", "1",
+    result = subprocess.run([sys.executable, "-m", "carefulness_ros.benchmark.hop_publisher", "10", "sometimes", "1",
                              "15"], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 1 and "usage: python -m carefulness_ros.bench hop-publisher" in result.stderr
+    assert result.returncode == 1 and "usage: python -m carefulness_ros.benchmark.hop_publisher" in result.stderr
 
 
 def test_the_live_counters_cover_the_measured_window_only(monkeypatch) -> None:
@@ -61,7 +63,7 @@ def test_the_live_counters_cover_the_measured_window_only(monkeypatch) -> None:
     included) must not leak into it."""
     import time
 
-    from carefulness_ros.bench import live_run
+    from carefulness_ros.benchmark.graph import live_run
     from carefulness_ros.ros.launcher import Launcher
 
     stop = Launcher.stop

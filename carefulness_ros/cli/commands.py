@@ -6,9 +6,9 @@ from typing import Any
 
 
 def add_parsers(sub: Any) -> None:
-    from carefulness_ros.cli import eval_cmd, graph_cmd, train_cmd
+    from carefulness_ros.cli import bench_cmd, eval_cmd, graph_cmd, train_cmd
 
     train_cmd.add_parser(sub)
     eval_cmd.add_parsers(sub)
-    eval_cmd.add_bench_parser(sub)
+    bench_cmd.add_parser(sub)
     graph_cmd.add_parsers(sub)

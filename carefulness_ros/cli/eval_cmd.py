@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import signal
 import sys
 import threading
@@ -61,7 +60,7 @@ def _finite(obj: Any) -> Any:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import PipelineConfig
     from carefulness_ros.eval.offline import BagOutcome, evaluate_offline
@@ -163,7 +162,7 @@ def run_replay(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ros.replay import BagPlayer
 
     if not args.rate > 0:
@@ -218,66 +217,4 @@ def run_record(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
     print("recorded " + ", ".join(f"{k}: {v}" for k, v in recorder.counts.items()) if recorder.counts
           else "recorded nothing (no requested topic was published)")
-    return 0
-
-
-def add_bench_parser(sub: Any) -> None:
-    p = sub.add_parser("bench", help="measure latency, live load, offline throughput, readiness and inference",
-                       description="Runs the performance measurements of the README's BENCHMARKS section and "
-                       "prints one table. Runs DDS on localhost in the current ROS_DOMAIN_ID.")
-    p.add_argument("--runs", type=int, default=3, help="latency runs (default 3)")
-    p.add_argument("--seconds", type=float, default=90.0, help="length of each latency run (default 90)")
-    p.add_argument("--load-minutes", type=float, default=10.0, help="live-load run length; 0 skips it")
-    p.add_argument("--bags", nargs="*", type=Path, default=[], help="bags for the offline throughput measure")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--model", type=Path, default=None)
-    p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--soak-minutes", type=float, default=0.0,
-                   help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
-                   "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
-    p.add_argument("--transport", action="store_true",
-                   help="instead of the measures: one DDS hop per message size (camera frames, flow fields), "
-                   "reliable and best effort, with Fast DDS defaults and with launch_scripts/"
-                   "fastdds_large_frames.xml on the publishing side")
-    p.set_defaults(func=run_bench_cmd)
-
-
-def run_bench_cmd(args: argparse.Namespace) -> int:
-    from carefulness_ros.bench import BenchError
-    from carefulness_ros.cli.main import UserError
-
-    try:
-        return _bench(args)
-    except BenchError as err:
-        raise UserError(f"the benchmark could not measure: {err}") from None
-
-
-def _bench(args: argparse.Namespace) -> int:
-    from carefulness_ros.bench import format_bench, run_bench
-    from carefulness_ros.cli.main import UserError
-    from carefulness_ros.io.extract import find_bags
-
-    if args.runs < 1 or args.seconds <= 0:
-        raise UserError("--runs must be at least 1 and --seconds positive")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if args.soak_minutes > 0:
-        from carefulness_ros.bench import soak
-
-        result = soak(args.soak_minutes, args.model, log=lambda s: print(s, flush=True))
-        if args.json:
-            args.json.write_text(json.dumps(result, indent=2) + "\n")
-        ok = result["segments_without_label"] == result["labels_without_segment"] == 0 and \
-            result["segments_with_several_labels"] == 0
-        return 0 if ok else 1
-    if args.transport:
-        from carefulness_ros.bench import transport
-
-        rows = transport(log=lambda s: print(s, flush=True))
-        if args.json:
-            args.json.write_text(json.dumps(rows, indent=2) + "\n")
-        return 0
-    bags = find_bags(args.bags) if args.bags else []
-    results = run_bench(args.runs, args.seconds, args.load_minutes, bags, args.workers, args.model, args.json,
-                        log=lambda s: print(s, file=sys.stderr, flush=True))
-    print(format_bench(results))
     return 0

@@ -53,7 +53,7 @@ def add_parsers(sub: Any) -> None:
 
 def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: list[tuple[str, str]],
              node_params: dict[str, list[tuple[str, str]]]) -> Any:
-    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.shipped import model_for
     from carefulness_ros.ros.launcher import GraphOptions
 
@@ -82,7 +82,7 @@ def _default_isolation() -> None:
 
 
 def run_live(args: argparse.Namespace) -> int:
-    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, run_graph, run_single_process
 
     remaps: list[tuple[str, str]] = []

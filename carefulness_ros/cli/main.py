@@ -8,41 +8,9 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from carefulness_ros.cli.args import existing_path, positive_float, positive_int
+from carefulness_ros.cli.errors import EXIT_FAILURE, UserError
 from carefulness_ros.core.synth.scene import SCENARIOS
-
-EXIT_USAGE = 2
-EXIT_FAILURE = 1
-
-
-class UserError(Exception):
-    """A problem the user can fix; printed as one line, exit status 1."""
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text} must be positive")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be at least 1")
-    return value
-
-
-def _existing_path(text: str) -> Path:
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{text}: no such file or directory")
-    return path
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,12 +24,12 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render synthetic paper-protocol sessions of N new subjects into one rosbag2.")
     p.add_argument("out", type=Path, help="bag directory to create")
     p.add_argument("--scenario", choices=SCENARIOS, default="shelves")
-    p.add_argument("--subjects", type=_positive_int, default=1, help="number of subjects, one session each")
+    p.add_argument("--subjects", type=positive_int, default=1, help="number of subjects, one session each")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage on <topic>/compressed")
-    p.add_argument("--fps", type=_positive_float, default=30.0, help="camera rate [Hz] (default 30)")
-    p.add_argument("--trials", type=_positive_int, default=None,
+    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
+    p.add_argument("--trials", type=positive_int, default=None,
                    help="only the first N trials of each session (default: the full protocol)")
     p.set_defaults(func=_synth)
 
@@ -71,18 +39,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out", type=Path, help="directory to write into (created)")
     p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all"), default="all")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fps", type=_positive_float, default=30.0)
+    p.add_argument("--fps", type=positive_float, default=30.0)
     p.add_argument("--compressed", action="store_true")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    p.add_argument("--workers", type=_positive_int, default=2)
+    p.add_argument("--workers", type=positive_int, default=2)
     p.set_defaults(func=_dataset)
 
     p = sub.add_parser("import-video", help="turn a video file into a rosbag2 of 320x240 frames",
                        description="Any video OpenCV reads (mp4, mkv, avi) becomes a bag with the video's timing.")
     p.add_argument("video", type=Path)
     p.add_argument("out", type=Path)
-    p.add_argument("--fps", type=_positive_float, default=None, help="override the video's timestamps")
-    p.add_argument("--annotations", type=_existing_path, default=None, help="CSV start_s,end_s,movement,label")
+    p.add_argument("--fps", type=positive_float, default=None, help="override the video's timestamps")
+    p.add_argument("--annotations", type=existing_path, default=None, help="CSV start_s,end_s,movement,label")
     p.add_argument("--compressed", action="store_true")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.set_defaults(func=_import_video)

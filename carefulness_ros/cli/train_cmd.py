@@ -38,7 +38,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from carefulness_ros.cli.main import UserError
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.store import save_model
     from carefulness_ros.ml.train import TrainConfig, collect_samples, split_samples, train
 

@@ -17,12 +17,12 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from carefulness_ros.ros.errors import EXIT_CANNOT_START
+
 PIPELINE = ("optical_flow", "velocity", "segmentation", "classifier")
 ALL_NODES = ("camera_source", *PIPELINE)
-# A node process that could not start (bad parameter, missing model) exits with sysexits' EX_CONFIG; the
-# launcher then stops the graph instead of restarting it, however long the start took. Status 1 (an uncaught
-# exception, a broken install) within STARTUP_WINDOW_S of the start is taken the same way.
-EXIT_CANNOT_START = 78
+# A node that exits EXIT_CANNOT_START stops the graph instead of being restarted, however long its start took.
+# Status 1 (an uncaught exception, a broken install) within STARTUP_WINDOW_S of the start is taken the same way.
 STARTUP_WINDOW_S = 3.0
 STOP_TIMEOUT_S = 2.5
 

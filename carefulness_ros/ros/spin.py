@@ -13,11 +13,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from carefulness_ros.core.errors import CoreError
-from carefulness_ros.ros.launcher import EXIT_CANNOT_START
-
-
-class StartupError(Exception):
-    """A node cannot start (bad parameter, missing model); printed as one line, exit EXIT_CANNOT_START."""
+from carefulness_ros.ros.errors import EXIT_CANNOT_START, StartupError
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:
