@@ -126,6 +126,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
             print(f"carefulness evaluate: {o.error}", file=sys.stderr)
         elif o.partial:
             print(f"carefulness evaluate: partly read: {o.summary}", file=sys.stderr)
+        elif o.notes:
+            print(f"carefulness evaluate: {o.path}: {'; '.join(o.notes)}", file=sys.stderr)
     print(format_table(results))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

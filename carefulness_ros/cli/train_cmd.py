@@ -61,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     for f in features:
         if f.report.partial:
             print(f"carefulness train: partly read: {f.report.summary()}", file=sys.stderr)
+        elif f.report.notes:
+            print(f"carefulness train: {f.path}: {'; '.join(f.report.notes)}", file=sys.stderr)
     samples, stats = collect_samples(features)
     print(f"{len(bags)} bags: {stats.transports} annotated transports, {stats.matched} matched to a segment, "
           f"{stats.unmatched} unmatched; {stats.other_segments} other segments not used")

@@ -25,6 +25,7 @@ class BagOutcome:
     error: str = ""
     summary: str = ""
     partial: bool = False
+    notes: list[str] = field(default_factory=list)  # how the bag was read (stamps chosen, empty topics)
 
 
 def label_features(features: BagFeatures, classifier: object) -> list[LabelledSegment]:
@@ -56,4 +57,4 @@ def _outcome(item: ExtractOutcome, classifier: object) -> BagOutcome:
         return BagOutcome(item.path, error=item.error, partial=True)
     f = item.features
     return BagOutcome(item.path, label_features(f, classifier), f.annotations, f.origin_ns, f,
-                      summary=f.report.summary(), partial=f.report.partial)
+                      summary=f.report.summary(), partial=f.report.partial, notes=f.report.notes)

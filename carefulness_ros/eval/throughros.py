@@ -19,12 +19,12 @@ from carefulness_ros.io.bags import (
     COMPRESSED,
     ReadReport,
     choose_image_topic,
-    first_frame_stamp,
+    first_frame,
     open_reader,
     read_annotations,
 )
-from carefulness_ros.io.errors import BagError
-from carefulness_ros.io.images import stamp_ns, time_ns
+from carefulness_ros.io.errors import BagError, ImageError
+from carefulness_ros.io.images import message_to_gray, stamp_ns, time_ns
 from carefulness_ros.io.typestore import typestore
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
@@ -53,9 +53,14 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     try:
         image_topic, image_type = choose_image_topic(reader, bag, topic)
         truth = read_annotations(reader)
-        first = first_frame_stamp(reader, bag, image_topic)
+        opening = first_frame(reader, bag, image_topic)
     finally:
         reader.close()
+    try:  # the nodes would drop (and count) every frame; say why here, once
+        message_to_gray(opening.msg)
+    except ImageError as err:
+        raise BagError(f"{bag}: the frames on {image_topic} cannot be converted to an image: {err}") from err
+    first = opening.stamp_ns
     compressed = image_type == COMPRESSED
     params: dict[str, list[tuple[str, str]]] = {
         "optical_flow": [("image_transport", "compressed" if compressed else "raw")]}
@@ -81,7 +86,7 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     if annotations is not None:
         truth = read_csv(annotations, first)
     return BagOutcome(bag, _labelled(rec, bag), truth, first, None, summary=report.summary(),
-                      partial=report.partial)
+                      partial=report.partial, notes=report.notes)
 
 
 def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recording) -> ReadReport:

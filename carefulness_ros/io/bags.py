@@ -35,12 +35,19 @@ class ReadReport:
     expected: int = 0
     read: int = 0
     undecodable: int = 0
+    unconvertible: int = 0  # deserialized, but not an image the pipeline can use
+    conversion_error: str = ""  # the first such reason
     error: str = ""
     notes: list[str] = field(default_factory=list)  # how the bag was read where it differs from the rule
 
     @property
     def partial(self) -> bool:
-        return bool(self.error) or self.undecodable > 0
+        return bool(self.error) or self.undecodable > 0 or self.unconvertible > 0
+
+    def unusable(self, reason: str) -> None:
+        """Count a frame that cannot be converted to an image."""
+        self.unconvertible += 1
+        self.conversion_error = self.conversion_error or reason
 
     def note(self, text: str) -> None:
         """Record something the user should know about the reading (once, however often it is said)."""
@@ -51,6 +58,8 @@ class ReadReport:
         text = f"{self.path}: read {self.read} of {self.expected} messages on {self.topic}"
         if self.undecodable:
             text += f", {self.undecodable} could not be decoded"
+        if self.unconvertible:
+            text += f", {self.unconvertible} could not be converted ({self.conversion_error})"
         if self.error:
             text += f"; stopped: {self.error}"
         return text + "".join(f"; {note}" for note in self.notes)
@@ -255,11 +264,13 @@ def iter_frames(reader: AnyReader, topic: str, report: ReadReport) -> Iterator[F
         report.error = _describe(err)
 
 
-def first_frame_stamp(reader: AnyReader, path: Path, topic: str) -> int:
-    """The time FrameClock gives the first frame of `topic` (the origin of annotation CSV times)."""
-    for frame in iter_frames(reader, topic, ReadReport(path)):
-        return frame.stamp_ns
-    raise BagError(f"{path}: the image topic {topic} has no readable messages")
+def first_frame(reader: AnyReader, path: Path, topic: str) -> Frame:
+    """The first frame of `topic`, timed as iter_frames times it (its stamp is the origin of annotation CSVs)."""
+    report = ReadReport(path)
+    for frame in iter_frames(reader, topic, report):
+        return frame
+    raise BagError(f"{path}: the image topic {topic} has no readable messages"
+                   + (f" ({report.error})" if report.error else ""))
 
 
 def read_annotations(reader: AnyReader) -> list[Annotation]:

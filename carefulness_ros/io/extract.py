@@ -98,7 +98,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         segments: list[Segment] = []
         processing: list[float] = []
         origin: int | None = None
-        frames = bad = 0
+        frames = bad = converted = 0
         for frame in iter_frames(reader, name, report):
             frames += 1
             if on_frame is not None:
@@ -111,9 +111,11 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
             t0 = time.perf_counter()
             try:
                 gray = message_to_gray(frame.msg)
-            except ImageError:
+            except ImageError as err:
                 bad += 1
+                report.unusable(str(err))
                 continue
+            converted += 1
             result = pipeline.update(frame.stamp_ns, gray)
             if result is None or result.velocity is None:
                 continue
@@ -127,6 +129,9 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
     if origin is None:
         raise BagError(f"{path}: the image topic {name} has no readable frames"
                        + (f" ({report.error})" if report.error else ""))
+    if converted == 0 and bad:
+        raise BagError(f"{path}: none of the {bad} frames on {name} could be converted to an image: "
+                       f"{report.conversion_error}")
     if annotations is not None:
         gt = read_csv(annotations, origin)
     counters = {**{f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()},
