@@ -73,6 +73,24 @@ class SegmentationCounters:
     duplicate_stamps: int = 0
 
 
+@dataclass(frozen=True)
+class OpenSegment:
+    """Read-only view of the movement under way: its start, its newest sample and the samples so far."""
+
+    start_ns: int
+    last_ns: int
+    _speeds: list[float]
+    _count: int
+
+    @property
+    def elapsed_s(self) -> float:
+        return (self.last_ns - self.start_ns) / NS_PER_S
+
+    def speeds(self) -> np.ndarray:
+        """V(t) from the start up to the newest sample (float32; copied, the stage keeps its own)."""
+        return np.asarray(self._speeds[: self._count], dtype=np.float32)
+
+
 @dataclass
 class _Open:
     start_ns: int
@@ -135,6 +153,12 @@ class Segmenter:
             self._open = None
             self._suppressed = True
         return None
+
+    @property
+    def open_segment(self) -> OpenSegment | None:
+        """The movement under way, or None at rest (what early recognition classifies)."""
+        o = self._open
+        return None if o is None else OpenSegment(o.start_ns, o.stamps[-1], o.speeds, len(o.speeds))
 
     def _close(self, segment: _Open, stamp_ns: int) -> Segment | None:
         self._open = None

@@ -1,4 +1,10 @@
-"""classifier node: movements in, C/NC labels out on carefulness/labels."""
+"""classifier node: movements in, C/NC labels out on carefulness/labels; provisional ones on early_labels.
+
+A finished movement (carefulness/segments) gets its final label first, with nothing else in its way. The
+open movement's prefixes (carefulness/open_segment, timed by the segmentation node) get PROVISIONAL labels
+on carefulness/early_labels, and every such series ends there with a CANCELLED label unless it ends with
+its final label on carefulness/labels.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +16,9 @@ import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
 from rclpy.node import Node
 
+from carefulness_ros.core.early import EarlyLabel, EarlyLabeller, Prefix
 from carefulness_ros.ros import qos
-from carefulness_ros.ros.convert import label_msg, msg_to_segment
+from carefulness_ros.ros.convert import early_label_msg, label_msg, msg_to_early, msg_to_segment
 from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import declare
 from carefulness_ros.ros.spin import StartupError, main_for
@@ -36,10 +43,15 @@ class ClassifierNode(Node):
             raise StartupError(str(err)) from err
         self._invalid = 0
         self._labels = 0
+        self._early_counts = {"provisional_labels": 0, "cancelled_series": 0}
+        self._early = EarlyLabeller(self._predict)
         self._pub = self.create_publisher(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        self._early_pub = self.create_publisher(CarefulnessLabel, "carefulness/early_labels", qos.LABELS)
         self.create_subscription(MotionSegment, "carefulness/segments", self._on_segment, qos.STAGE)
+        self.create_subscription(MotionSegment, "carefulness/open_segment", self._on_open_segment, qos.STAGE)
         self._monitor = StageMonitor(self, "classifier", lambda: {"labels": self._labels,
-                                                                  "invalid_segments": self._invalid})
+                                                                  "invalid_segments": self._invalid,
+                                                                  **self._early_counts})
         self._classifier.predict_batch([np.ones(15, np.float32)])  # warm up so the first label is as fast as the rest
         self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready; it expects "
                                f"{self._classifier.model.flow_method} flow (optical_flow's flow.method)")
@@ -56,6 +68,26 @@ class ClassifierNode(Node):
                                     self._classifier.short_hash, segment.duration_s, segment.asymmetry))
         self._labels += 1
         self._monitor.processed(time.perf_counter() - t0)
+        self._publish_early(self._early.on_final(segment.start_ns, segment.ended_by_ns), msg.header.frame_id)
+
+    def _on_open_segment(self, msg: MotionSegment) -> None:
+        if len(msg.speed) > MAX_SAMPLES:
+            self._invalid += 1
+            self._monitor.warn("invalid", f"dropped an open segment with {len(msg.speed)} samples")
+            return
+        event = msg_to_early(msg)
+        labels = self._early.on_prefix(event) if isinstance(event, Prefix) else self._early.on_cancellation(event)
+        self._publish_early(labels, msg.header.frame_id)
+
+    def _predict(self, speeds: np.ndarray) -> tuple[str, float]:
+        prediction = self._classifier.predict(speeds)
+        return prediction.label, prediction.p_careful
+
+    def _publish_early(self, labels: list[EarlyLabel], frame_id: str) -> None:
+        for label in labels:
+            self._early_pub.publish(early_label_msg(label, frame_id, self._classifier.name,
+                                                    self._classifier.short_hash))
+            self._early_counts["cancelled_series" if label.cancelled else "provisional_labels"] += 1
 
 
 main = main_for(ClassifierNode)

@@ -8,8 +8,9 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from carefulness_msgs.msg import CarefulnessLabel, FlowField, MotionSegment, TangentialVelocity
 
+from carefulness_ros.core.early import Cancellation, EarlyEvent, EarlyLabel, Prefix
 from carefulness_ros.core.flow import FlowSample
-from carefulness_ros.core.segmentation import Segment
+from carefulness_ros.core.segmentation import Segment, asymmetry
 from carefulness_ros.core.velocity import VelocitySample
 from carefulness_ros.io.errors import ImageError
 from carefulness_ros.io.images import time_ns
@@ -84,7 +85,45 @@ def label_msg(segment_msg: Any, careful: bool, p_careful: float, model_name: str
     msg = CarefulnessLabel(duration=float(duration_s), asymmetry=float(asymmetry),
                            label=CarefulnessLabel.CAREFUL if careful else CarefulnessLabel.NOT_CAREFUL,
                            p_careful=float(p_careful), model_name=model_name, model_hash=model_hash,
-                           sequence=int(segment_msg.sequence))
+                           sequence=int(segment_msg.sequence), status=CarefulnessLabel.FINAL)
     msg.header = segment_msg.header
     msg.segment_start, msg.segment_end = segment_msg.start, segment_msg.end
+    msg.elapsed = float(time_ns(msg.header.stamp) - time_ns(msg.segment_start)) / 1e9
+    return msg
+
+
+def early_to_msg(event: EarlyEvent, frame_id: str, sample_period_s: float) -> MotionSegment:
+    """On carefulness/open_segment: the open movement's prefix, or (no samples) the notice that it was aborted.
+
+    A notice's start is the aborted movement's; a start of 0 means "whatever was open" (the stage restarted).
+    """
+    msg = MotionSegment(sample_period=float(sample_period_s), sequence=0)
+    msg.header.stamp = to_time(event.stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.start, msg.end = to_time(event.start_ns), to_time(event.stamp_ns)
+    if isinstance(event, Prefix):
+        msg.speed = event.speeds.astype(np.float32).tolist()
+        msg.asymmetry = asymmetry(event.speeds)
+    return msg
+
+
+def msg_to_early(msg: Any) -> EarlyEvent:
+    start, stamp = time_ns(msg.start), time_ns(msg.header.stamp)
+    if not len(msg.speed):
+        return Cancellation(start, stamp)  # start 0 (ANY_SERIES): the upstream stage restarted
+    return Prefix(start, stamp, np.asarray(msg.speed, dtype=np.float32))
+
+
+def early_label_msg(label: EarlyLabel, frame_id: str, model_name: str, model_hash: str) -> CarefulnessLabel:
+    """On carefulness/early_labels: a PROVISIONAL label, or the CANCELLED end of a provisional series."""
+    msg = CarefulnessLabel(duration=label.elapsed_s, asymmetry=float(label.asymmetry), p_careful=float(label.p_careful),
+                           model_name=model_name, model_hash=model_hash, sequence=0, elapsed=label.elapsed_s)
+    if label.cancelled:
+        msg.status, msg.label = CarefulnessLabel.CANCELLED, 0
+    else:
+        msg.status = CarefulnessLabel.PROVISIONAL
+        msg.label = CarefulnessLabel.CAREFUL if label.label == "C" else CarefulnessLabel.NOT_CAREFUL
+    msg.header.stamp = to_time(label.stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.segment_start, msg.segment_end = to_time(label.start_ns), to_time(label.stamp_ns)
     return msg

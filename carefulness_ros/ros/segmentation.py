@@ -1,4 +1,10 @@
-"""segmentation node: V(t) in, movements (MotionSegment) out when they end."""
+"""segmentation node: V(t) in, movements (MotionSegment) out when they end, and the open one while it lasts.
+
+carefulness/segments carries each finished movement. carefulness/open_segment carries, every early.period_s
+of stamp time once early.min_elapsed_s of movement has passed, the movement under way as seen so far (the
+classifier answers with provisional labels), and a notice with no samples when an open movement was
+aborted, so no provisional series is left without an end.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +16,11 @@ from typing import Any
 from carefulness_msgs.msg import MotionSegment, TangentialVelocity
 from rclpy.node import Node
 
+from carefulness_ros.core.early import ANY_SERIES, Cancellation, EarlyConfig, EarlyEvent, EarlyRecognition
 from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter
 from carefulness_ros.io.images import stamp_ns
 from carefulness_ros.ros import qos
-from carefulness_ros.ros.convert import segment_to_msg
+from carefulness_ros.ros.convert import early_to_msg, segment_to_msg
 from carefulness_ros.ros.diagnostics import StageMonitor
 from carefulness_ros.ros.params import StageParameters
 from carefulness_ros.ros.spin import main_for
@@ -23,15 +30,24 @@ class SegmentationNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("segmentation", **kwargs)
         self._params = StageParameters(self, SegmentationConfig, "segmentation", on_change=self._rebuild)
+        self._early_params = StageParameters(self, EarlyConfig, "early", on_change=self._rebuild_early)
         self._stage = Segmenter(self._params.config)
+        self._early = EarlyRecognition(self._early_params.config)
+        self._restart_notice: Cancellation | None = None  # held until the classifier is there to hear it
         self._invalid = 0
+        self._notices = 0
         self._pub = self.create_publisher(MotionSegment, "carefulness/segments", qos.STAGE)
+        self._open_pub = self.create_publisher(MotionSegment, "carefulness/open_segment", qos.STAGE)
         self.create_subscription(TangentialVelocity, "carefulness/velocity", self._on_velocity, qos.STAGE)
         self._monitor = StageMonitor(self, "segmentation", lambda: {
-            "invalid_samples": self._invalid, **dataclasses.asdict(self._stage.counters)})
+            "invalid_samples": self._invalid, "open_segment_messages": self._notices,
+            **dataclasses.asdict(self._stage.counters)})
 
     def _rebuild(self, config: SegmentationConfig) -> None:
-        self._stage = Segmenter(config)
+        self._stage = Segmenter(config)  # the open movement is dropped: the next sample cancels its series
+
+    def _rebuild_early(self, config: EarlyConfig) -> None:
+        self._early = EarlyRecognition(config)  # announces itself: any series open downstream is cancelled
 
     def _on_velocity(self, msg: TangentialVelocity) -> None:
         t0 = time.perf_counter()
@@ -42,9 +58,23 @@ class SegmentationNode(Node):
             speed = 0.0
         segment = self._stage.update(stamp_ns(msg.header), speed)
         if segment is not None:
-            self._pub.publish(segment_to_msg(segment, msg.header.frame_id))
+            self._pub.publish(segment_to_msg(segment, msg.header.frame_id))  # first: the final label waits for it
             self.get_logger().debug(f"segment {segment.sequence}: {segment.duration_s:.2f} s")
+        self._publish_early(self._early.update(stamp_ns(msg.header), self._stage.open_segment, segment),
+                            msg.header.frame_id)
         self._monitor.processed(time.perf_counter() - t0)
+
+    def _publish_early(self, events: list[EarlyEvent], frame_id: str) -> None:
+        if self._restart_notice is not None:
+            events = [self._restart_notice, *events]
+            self._restart_notice = None
+        for event in events:
+            if (isinstance(event, Cancellation) and event.start_ns == ANY_SERIES
+                    and self._open_pub.get_subscription_count() == 0):
+                self._restart_notice = event  # a restart notice nobody hears cannot close a stale series
+                continue
+            self._open_pub.publish(early_to_msg(event, frame_id, self._stage.config.sample_period_s))
+            self._notices += 1
 
 
 main = main_for(SegmentationNode)
