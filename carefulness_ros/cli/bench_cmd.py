@@ -20,9 +20,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seconds", type=float, default=90.0, help="length of each latency run (default 90)")
     p.add_argument("--load-minutes", type=float, default=10.0, help="live-load run length; 0 skips it")
     p.add_argument("--bags", nargs="*", type=Path, default=[], help="bags for the offline throughput measure")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--model", type=Path, default=None)
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--workers", type=int, default=2, help="processes for the offline throughput measure (default 2)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="model path prefix for the classifier (default: the shipped Farneback model)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the results as JSON")
     p.add_argument("--soak-minutes", type=float, default=0.0,
                    help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
                    "stamp jumps, two killed nodes), checking that every segment gets exactly one label")

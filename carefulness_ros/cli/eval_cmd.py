@@ -28,23 +28,25 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
     p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
+                   help="optical flow to compute; use the method the model was trained on (default: %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
     p.set_defaults(func=run_evaluate)
 
     p = sub.add_parser("replay", help="publish a bag's messages on their topics (like ros2 bag play)")
-    p.add_argument("bag", type=Path)
-    p.add_argument("--rate", type=float, default=1.0)
-    p.add_argument("--loop", action="store_true")
+    p.add_argument("bag", type=Path, help="bag directory (or file) to play")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed, 2 = twice as fast (default 1)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=None, help="only these topics")
     p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
     p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="publish FROM on TO")
     p.set_defaults(func=run_replay)
 
     p = sub.add_parser("record", help="record the pipeline's topics into an MCAP bag (for Foxglove or re-evaluation)")
-    p.add_argument("out", type=Path)
-    p.add_argument("--topics", nargs="+", default=["carefulness/velocity", "carefulness/segments",
-                                                   "carefulness/labels", "ground_truth/movements"])
+    p.add_argument("out", type=Path, help="bag directory to create")
+    topics = ["carefulness/velocity", "carefulness/segments", "carefulness/labels", "ground_truth/movements"]
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", default=topics,
+                   help=f"topics to record, relative ones in the current namespace (default: {' '.join(topics)})")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.set_defaults(func=run_record)
 

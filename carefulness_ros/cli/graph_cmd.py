@@ -40,8 +40,9 @@ def add_parsers(sub: Any) -> None:
                        description="Starts camera_source (synthetic) and the pipeline as separate processes, "
                        "prints every label beside the ground truth, then a summary.")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
-    p.add_argument("--scenario", choices=SCENARIOS, default="shelves")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scenario", choices=SCENARIOS, default="shelves",
+                   help="the paper's set-up the synthetic camera shows (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the synthetic subjects (default 0)")
     _graph_arguments(p)
     p.set_defaults(func=run_demo)
 

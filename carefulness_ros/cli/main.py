@@ -23,10 +23,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("synth", help="write a synthetic iCub-eye session bag (+ annotation CSV)",
                        description="Render synthetic paper-protocol sessions of N new subjects into one rosbag2.")
     p.add_argument("out", type=Path, help="bag directory to create")
-    p.add_argument("--scenario", choices=SCENARIOS, default="shelves")
+    p.add_argument("--scenario", choices=SCENARIOS, default="shelves",
+                   help="the paper's set-up to render (default: %(default)s)")
     p.add_argument("--subjects", type=positive_int, default=1, help="number of subjects, one session each")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default 0)")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="rosbag2 storage format (default: %(default)s)")
     p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage on <topic>/compressed")
     p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
     p.add_argument("--trials", type=positive_int, default=None,
@@ -37,22 +39,27 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Training set (14 subjects, 2 Shelves sessions each) and evaluation groups "
                        "G1 (5 subjects: Shelves, Simple Table) and G2 (6: Shelves, Advanced Table); one bag a session.")
     p.add_argument("out", type=Path, help="directory to write into (created)")
-    p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all"), default="all")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fps", type=positive_float, default=30.0)
-    p.add_argument("--compressed", action="store_true")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    p.add_argument("--workers", type=positive_int, default=2)
+    p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all"), default="all",
+                   help="which dataset to write; eval is g1 and g2 (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default 0)")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
+    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage instead of raw Image frames")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="rosbag2 storage format (default: %(default)s)")
+    p.add_argument("--workers", type=positive_int, default=2, help="sessions rendered in parallel (default 2)")
     p.set_defaults(func=_dataset)
 
     p = sub.add_parser("import-video", help="turn a video file into a rosbag2 of 320x240 frames",
                        description="Any video OpenCV reads (mp4, mkv, avi) becomes a bag with the video's timing.")
-    p.add_argument("video", type=Path)
-    p.add_argument("out", type=Path)
+    p.add_argument("video", type=Path, help="video file to read (anything OpenCV opens)")
+    p.add_argument("out", type=Path, help="bag directory to create")
     p.add_argument("--fps", type=positive_float, default=None, help="override the video's timestamps")
-    p.add_argument("--annotations", type=existing_path, default=None, help="CSV start_s,end_s,movement,label")
-    p.add_argument("--compressed", action="store_true")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    p.add_argument("--annotations", type=existing_path, default=None,
+                   help="CSV start_s,end_s,movement,label (seconds from the first frame) stored in the bag "
+                   "as its ground-truth topic")
+    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage instead of raw Image frames")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="rosbag2 storage format (default: %(default)s)")
     p.set_defaults(func=_import_video)
 
     from carefulness_ros.cli import commands

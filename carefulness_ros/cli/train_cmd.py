@@ -24,7 +24,7 @@ def add_parser(sub: Any) -> None:
                    help="one start_s,end_s,movement,label CSV per bag (default: the bag's annotation topic)")
     p.add_argument("--out", type=Path, required=True, help="model path prefix, e.g. models/my_lab")
     p.add_argument("--epochs", type=int, default=200, help="maximum epochs (early stopping ends sooner)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and batches (default 0)")
     p.add_argument("--split", choices=("subject", "random"), default="subject",
                    help="hold out whole subjects (default) or a stratified random 72/8/20 split")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
