@@ -65,7 +65,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import PipelineConfig
-    from carefulness_ros.eval.offline import BagOutcome, evaluate_offline
+    from carefulness_ros.eval.offline import BagOutcome, evaluate_offline, provisional_json
     from carefulness_ros.eval.results import build_results, score_bag
     from carefulness_ros.eval.table import format_table
     from carefulness_ros.io.errors import BagError
@@ -118,6 +118,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     annotated = any(o.annotations for o in done)
     per_bag = [score_bag(o.segments, o.annotations, o.origin_ns) for o in done]
     results = build_results(per_bag, annotated)
+    results["provisional"] = provisional_json(done)  # what carefulness/early_labels carries (issue 17)
     results["model"] = {"name": classifier.name, "sha256": classifier.model.sha256}
     results["mode"] = "through-ros" if args.through_ros else "offline"
     results["bags"] = [{"path": str(o.path), "error": o.error or None, "read": o.summary or None,

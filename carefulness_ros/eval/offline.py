@@ -1,4 +1,9 @@
-"""Offline evaluation: the stage code directly on the bags' frames, in parallel, then the classifier."""
+"""Offline evaluation: the stage code directly on the bags' frames, in parallel, then the classifier.
+
+Besides the final labels: the provisional labels the graph would publish on carefulness/early_labels
+(the same early-recognition stages over the bag's V(t)), and each segment's labels from prefixes of it
+(the early-recognition table of the results).
+"""
 
 from __future__ import annotations
 
@@ -7,9 +12,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.early import EarlyConfig, EarlyLabel, early_events, early_labels
 from carefulness_ros.core.pipeline import PipelineConfig
-from carefulness_ros.eval.results import LabelledSegment
+from carefulness_ros.core.segmentation import STAMP_TOLERANCE_S, Segment
+from carefulness_ros.eval.results import EARLY_FRACTIONS, EARLY_TIMES_S, LabelledSegment, PrefixLabels
 from carefulness_ros.io.extract import BagFeatures, ExtractOutcome, Interrupted, extract_many
 
 
@@ -26,6 +35,7 @@ class BagOutcome:
     summary: str = ""
     partial: bool = False
     notes: list[str] = field(default_factory=list)  # how the bag was read (stamps chosen, empty topics)
+    provisional: list[EarlyLabel] = field(default_factory=list)  # what carefulness/early_labels carries
 
 
 def label_features(features: BagFeatures, classifier: object) -> list[LabelledSegment]:
@@ -36,8 +46,42 @@ def label_features(features: BagFeatures, classifier: object) -> list[LabelledSe
         prediction = classifier.predict(segment.speeds)  # type: ignore[attr-defined]
         infer_ms = (time.perf_counter() - t0) * 1e3
         out.append(LabelledSegment(str(features.path), segment.start_ns, segment.end_ns, prediction.label,
-                                   prediction.p_careful, stage_ms + infer_ms, segment.speeds))
+                                   prediction.p_careful, stage_ms + infer_ms, segment.speeds,
+                                   prefix_labels(segment, features.stamps, prediction.label, classifier)))
     return out
+
+
+def prefix_labels(segment: Segment, stamps: np.ndarray, final: str, classifier: object) -> PrefixLabels:
+    """Labels from the samples seen by each time since onset and each fraction of the movement."""
+    n = len(segment.speeds)
+
+    def label(count: int) -> str:
+        return final if count >= n else classifier.predict(segment.speeds[:count]).label  # type: ignore[attr-defined]
+
+    first = int(np.searchsorted(stamps, segment.start_ns, side="left"))
+    seen = [int(np.searchsorted(stamps, segment.start_ns + round((t + STAMP_TOLERANCE_S) * 1e9), side="right"))
+            - first for t in EARLY_TIMES_S]
+    return PrefixLabels(tuple(label(max(1, c)) for c in seen), tuple(c < n for c in seen),
+                        tuple(label(max(1, round(f * n))) for f in EARLY_FRACTIONS))
+
+
+def provisional_labels(features: BagFeatures, classifier: object, config: PipelineConfig | None = None,
+                       early: EarlyConfig | None = None) -> list[EarlyLabel]:
+    """The provisional series the node graph publishes on this bag: the same stages over its V(t) samples."""
+
+    def predict(speeds: np.ndarray) -> tuple[str, float]:
+        prediction = classifier.predict(speeds)  # type: ignore[attr-defined]
+        return prediction.label, prediction.p_careful
+
+    segmentation = (config or PipelineConfig()).segmentation
+    return early_labels(early_events(features.stamps, features.speeds, segmentation, early), predict)
+
+
+def provisional_json(outcomes: Sequence[BagOutcome]) -> list[dict[str, object]]:
+    """The `provisional` list of the results: every provisional and cancelled label, bag by bag."""
+    return [{"bag": str(o.path), "start_s": round((x.start_ns - o.origin_ns) / 1e9, 4),
+             "elapsed_s": round(x.elapsed_s, 4), "status": "cancelled" if x.cancelled else "provisional",
+             "label": x.label, "p_careful": round(x.p_careful, 4)} for o in outcomes for x in o.provisional]
 
 
 def evaluate_offline(bags: Sequence[Path], classifier: object, config: PipelineConfig | None = None,
@@ -47,14 +91,15 @@ def evaluate_offline(bags: Sequence[Path], classifier: object, config: PipelineC
         extracted = extract_many(list(bags), config, topic, list(annotations) if annotations else None, workers,
                                  progress=progress, desc="evaluate")
     except Interrupted as stop:
-        raise Interrupted([_outcome(item, classifier) for item in stop.partial]) from None
-    return [_outcome(item, classifier) for item in extracted]
+        raise Interrupted([_outcome(item, classifier, config) for item in stop.partial]) from None
+    return [_outcome(item, classifier, config) for item in extracted]
 
 
-def _outcome(item: ExtractOutcome, classifier: object) -> BagOutcome:
-    """Labelled segments of one extracted bag, or its error."""
+def _outcome(item: ExtractOutcome, classifier: object, config: PipelineConfig | None = None) -> BagOutcome:
+    """Labelled segments (and provisional labels) of one extracted bag, or its error."""
     if item.features is None:
         return BagOutcome(item.path, error=item.error, partial=True)
     f = item.features
     return BagOutcome(item.path, label_features(f, classifier), f.annotations, f.origin_ns, f,
-                      summary=f.report.summary(), partial=f.report.partial, notes=f.report.notes)
+                      summary=f.report.summary(), partial=f.report.partial, notes=f.report.notes,
+                      provisional=provisional_labels(f, classifier, config))

@@ -10,8 +10,14 @@ per_subject[name]) has the same fields:
   recognition_time_ms.median / .mad       median and median absolute deviation
   other_movements.detected / .nc_fraction segments matching no transport, and the share labelled NC
   kinematics.MD / .AD_MD                  per class medians, quartiles, n, and the rank-test p-value
+  early_recognition.by_time_since_onset_s["0.5"|"0.75"|"1"|"1.5"] / .by_fraction_seen["0.25"|...|"1"]
+                                          accuracy on detected transports of the label from the V(t) seen
+                                          so far (the final label once the movement has ended), n,
+                                          of_final (accuracy / final accuracy); by time also still_moving
+                                          and accuracy_still_moving (those not yet ended)
 plus, at the top level: partial (bool), bags (per-bag read reports), segments (list of
-{bag, start_s, end_s, label, p_careful, matched, truth, subject, scenario, recognition_time_ms}).
+{bag, start_s, end_s, label, p_careful, matched, truth, subject, scenario, recognition_time_ms}),
+provisional (list of {bag, start_s, elapsed_s, status, label, p_careful}: carefulness/early_labels).
 """
 
 from __future__ import annotations
@@ -26,6 +32,17 @@ from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
 
 SCHEMA = "carefulness_ros.evaluation/1"
+EARLY_TIMES_S = (0.5, 0.75, 1.0, 1.5)  # time since onset at which early recognition is scored
+EARLY_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # fraction of the movement's samples seen
+
+
+@dataclass(frozen=True)
+class PrefixLabels:
+    """Labels of a segment from the V(t) seen up to each of EARLY_TIMES_S and EARLY_FRACTIONS."""
+
+    by_time: tuple[str, ...]  # the final label once the movement had ended
+    still_moving: tuple[bool, ...]  # per EARLY_TIMES_S: the movement was still under way
+    by_fraction: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -37,6 +54,7 @@ class LabelledSegment:
     p_careful: float
     recognition_ms: float
     speeds: np.ndarray
+    prefixes: PrefixLabels | None = None  # offline evaluation only
 
 
 @dataclass(frozen=True)
@@ -98,6 +116,29 @@ def _describe(values: Sequence[float]) -> dict[str, float | int | None]:
     return {"n": len(values), "median": round(float(med), 4), "q1": round(float(q1), 4), "q3": round(float(q3), 4)}
 
 
+def _early_table(matched: Sequence[ScoredSegment], final_accuracy: float | None) -> dict[str, object]:
+    """Accuracy of what was known at each time since onset and each fraction of the movement seen."""
+    rows = [s for s in matched if s.segment.prefixes is not None and s.transport is not None]
+    truth = [s.transport.label for s in rows if s.transport is not None]
+
+    def score(labels: Sequence[str], moving: Sequence[bool] | None = None) -> dict[str, object]:
+        correct = [lab == t for lab, t in zip(labels, truth, strict=True)]
+        acc = sum(correct) / len(correct) if correct else None
+        out: dict[str, object] = {"n": len(correct), "accuracy": None if acc is None else round(acc, 4),
+                                  "of_final": round(acc / final_accuracy, 4)
+                                  if acc is not None and final_accuracy else None}
+        if moving is not None:
+            still = [c for c, m in zip(correct, moving, strict=True) if m]
+            out["still_moving"] = len(still)
+            out["accuracy_still_moving"] = round(sum(still) / len(still), 4) if still else None
+        return out
+
+    p = [s.segment.prefixes for s in rows if s.segment.prefixes is not None]
+    return {"by_time_since_onset_s": {f"{t:g}": score([x.by_time[i] for x in p], [x.still_moving[i] for x in p])
+                                      for i, t in enumerate(EARLY_TIMES_S)},
+            "by_fraction_seen": {f"{f:g}": score([x.by_fraction[i] for x in p]) for i, f in enumerate(EARLY_FRACTIONS)}}
+
+
 def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
               annotated: bool = True) -> dict[str, object]:
     scored, transports = list(scored), list(transports)
@@ -125,6 +166,7 @@ def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
                            "per_class": {lab: {k: None if v is None else round(v, 4)
                                                for k, v in confusion.scores(lab).items() if k != "accuracy"}
                                          for lab in ("C", "NC")}},
+        "early_recognition": _early_table(matched, scores["accuracy"]),
         "other_movements": {"detected": len(others),
                             "nc_fraction": round(sum(s.segment.label == "NC" for s in others) / len(others), 4)
                             if others else None},

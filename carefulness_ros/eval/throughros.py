@@ -12,6 +12,7 @@ import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
 from diagnostic_msgs.msg import DiagnosticArray
 
+from carefulness_ros.core.early import EarlyLabel
 from carefulness_ros.eval.offline import BagOutcome
 from carefulness_ros.eval.results import LabelledSegment
 from carefulness_ros.io.annotations import read_csv
@@ -31,7 +32,7 @@ from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
 from carefulness_ros.ros.replay import BagPlayer
 from carefulness_ros.ros.spin import spinning
 
-GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments")
+GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments", "carefulness/open_segment")
 READY_TIMEOUT_S = 30.0
 SETTLE_S = 3.0
 
@@ -43,6 +44,7 @@ class _Recording:
     published: dict[int, float] = field(default_factory=dict)  # frame header stamp -> publication time
     labels: list[tuple[Any, float]] = field(default_factory=list)  # (label, arrival time)
     segments: dict[int, np.ndarray] = field(default_factory=dict)  # segment header stamp -> V(t)
+    early: list[Any] = field(default_factory=list)  # carefulness/early_labels, in arrival order
 
 
 def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None, annotations: Path | None = None,
@@ -86,7 +88,7 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     if annotations is not None:
         truth = read_csv(annotations, first)
     return BagOutcome(bag, _labelled(rec, bag), truth, first, None, summary=report.summary(),
-                      partial=report.partial, notes=report.notes)
+                      partial=report.partial, notes=report.notes, provisional=[_early(m) for m in rec.early])
 
 
 def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recording) -> ReadReport:
@@ -106,6 +108,8 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
                 flow_frames[0] = max(flow_frames[0], *(int(kv.value) for kv in status.values if kv.key == "frames"))
 
     label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
+    early_sub = player.create_subscription(CarefulnessLabel, "carefulness/early_labels", rec.early.append,
+                                           qos.LABELS)
     player.create_subscription(MotionSegment, "carefulness/segments", on_segment, qos.STAGE)
     player.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     try:
@@ -113,6 +117,7 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
         deadline = time.monotonic() + READY_TIMEOUT_S
         pub = player.publisher_for(image_topic)
         while not (pub.get_subscription_count() >= 1 and label_sub.get_publisher_count() >= 1
+                   and early_sub.get_publisher_count() >= 1
                    and all(player.count_publishers(t) >= 1 and player.count_subscribers(t) >= 1
                            for t in GRAPH_TOPICS)):
             if launcher.failed or time.monotonic() > deadline:
@@ -136,6 +141,13 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
         return player.report
     finally:
         launcher.stop()
+
+
+def _early(msg: Any) -> EarlyLabel:
+    cancelled = msg.status == CarefulnessLabel.CANCELLED
+    label = None if cancelled else "C" if msg.label == CarefulnessLabel.CAREFUL else "NC"
+    return EarlyLabel(time_ns(msg.segment_start), stamp_ns(msg.header), label, float(msg.p_careful),
+                      float(msg.asymmetry))
 
 
 def _labelled(rec: _Recording, bag: Path) -> list[LabelledSegment]:
