@@ -39,10 +39,11 @@ class ReadReport:
     conversion_error: str = ""  # the first such reason
     error: str = ""
     notes: list[str] = field(default_factory=list)  # how the bag was read where it differs from the rule
+    damage: str = ""  # what the recovering reader found lost in a damaged bag (one line)
 
     @property
     def partial(self) -> bool:
-        return bool(self.error) or self.undecodable > 0 or self.unconvertible > 0
+        return bool(self.error or self.damage) or self.undecodable > 0 or self.unconvertible > 0
 
     def unusable(self, reason: str) -> None:
         """Count a frame that cannot be converted to an image."""
@@ -62,6 +63,8 @@ class ReadReport:
             text += f", {self.unconvertible} could not be converted ({self.conversion_error})"
         if self.error:
             text += f"; stopped: {self.error}"
+        if self.damage:
+            text += f"; {self.damage}"
         return text + "".join(f"; {note}" for note in self.notes)
 
 
@@ -92,44 +95,74 @@ def seal(path: Path) -> None:
     meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
 
 
-def verify(path: Path) -> None:
-    """BagError when a data file no longer matches the checksum recorded when the bag was written."""
+def verify(path: Path) -> list[str]:
+    """How the data files differ from the checksums recorded when the bag was written ([] if they match)."""
     try:
         meta = yaml.safe_load((path / "metadata.yaml").read_text())
         sums = (meta["rosbag2_bagfile_information"].get("custom_data") or {}).get(CHECKSUM_KEY)
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as err:
-        raise BagError(f"{path}: metadata.yaml is unreadable ({type(err).__name__})") from err
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return []  # the recovering reader says what is wrong with metadata.yaml
     if not sums:
-        return  # bags from other tools carry no checksum
+        return []  # bags from other tools carry no checksum
+    problems = []
     for item in str(sums).split(";"):
         name, _, recorded = item.partition("=")
         size_text, _, digest = recorded.rpartition(":") if ":" in recorded else ("", "", recorded)
         data = path / name
         if not data.is_file():
-            raise BagError(f"{path}: the data file {name} is missing")
+            problems.append(f"the data file {name} is missing")
+            continue
         size = data.stat().st_size
         if size_text.isdigit() and size != int(size_text):
-            raise BagError(f"{path}: {name} is truncated or extended ({size} bytes; {size_text} when written)")
-        if _sha256(data) != digest:
-            raise BagError(f"{path}: {name} has changed since it was written (SHA-256 mismatch: bytes overwritten "
-                           "or appended); MCAP has no per-record checksums here to locate the damage, so the bag "
-                           "is not used")
+            change = "truncated" if size < int(size_text) else "extended"
+            problems.append(f"{name} is {change} ({size} bytes; {size_text} when written)")
+        elif _sha256(data) != digest:
+            problems.append(f"{name} does not match the SHA-256 recorded when it was written (bytes overwritten), "
+                            "so recovered messages may carry changed bytes")
+    return problems
 
 
 def open_reader(path: Path) -> AnyReader:
-    """Open a bag directory (or file) with the project's typestore; BagError with the reason otherwise."""
+    """Open a bag directory (or file) with the project's typestore; BagError with the reason otherwise.
+
+    A damaged bag (checksum mismatch, unreadable by rosbags, or failing while read) is read by the
+    RecoveringReader, which yields every intact message and says in `damage` what was lost.
+    """
+    from carefulness_ros.io.recovery import GuardedReader, RecoveringReader
+
     if not path.exists():
         raise BagError(f"{path}: no such bag; give the bag directory written by rosbag2 or carefulness synth")
-    if path.is_dir() and not (path / "metadata.yaml").exists():
+    holds_data = path.is_dir() and any(p.suffix in (".mcap", ".db3") for p in path.iterdir())
+    if path.is_dir() and not (path / "metadata.yaml").exists() and not holds_data:
         raise BagError(f"{path}: metadata.yaml is missing, so this is not a readable rosbag2 directory")
-    if path.is_dir():
-        verify(path)
-    reader = AnyReader([path], default_typestore=typestore())
+    problems = verify(path) if path.is_dir() else []
+    cause: Exception | None = None
+    if not problems:
+        reader = AnyReader([path], default_typestore=typestore())
+        try:
+            reader.open()
+            return GuardedReader(path, reader)  # type: ignore[return-value]
+        except Exception as err:  # rosbags, sqlite (apsw), yaml and OS errors all mean the same to the user
+            cause = err
+    recovering = RecoveringReader(path, warnings=problems,
+                                  notes=[f"rosbags cannot open it ({_describe(cause)})"] if cause else [])
     try:
-        reader.open()
-    except Exception as err:  # rosbags, sqlite (apsw), yaml and OS errors all mean the same to the user
-        raise BagError(f"{path}: cannot be opened as a bag ({_describe(err)})") from err
-    return reader
+        recovering.open()
+    except Exception as err:
+        recovering.close()
+        reason = _describe(cause or err)
+        raise BagError(f"{path}: cannot be opened as a bag ({reason}), and no intact record was found") from err
+    if not recovering.connections:
+        recovering.close()
+        found = "; ".join([*problems, *recovering.damage.notes]) or "no channel or topic definitions"
+        raise BagError(f"{path}: cannot be opened as a bag, and no intact topic was found ({found})") from cause
+    return recovering  # type: ignore[return-value]
+
+
+def damage_of(reader: AnyReader) -> str:
+    """The recovering reader's one-line account of a damaged bag ('' for an intact one)."""
+    damage = getattr(reader, "damage", None)
+    return damage.summary() if damage is not None else ""
 
 
 def messages_of(reader: AnyReader, connections: Iterable[Any]) -> Iterator[tuple[Any, int, bytes]]:
@@ -262,6 +295,7 @@ def iter_frames(reader: AnyReader, topic: str, report: ReadReport) -> Iterator[F
             yield Frame(clock.stamp(header_ns, log_ns), msg, log_ns)
     except Exception as err:  # damage past this point (truncation, sqlite corruption)
         report.error = _describe(err)
+    report.damage = damage_of(reader)
 
 
 def first_frame(reader: AnyReader, path: Path, topic: str) -> Frame:
