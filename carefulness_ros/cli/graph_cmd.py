@@ -46,7 +46,8 @@ def add_parsers(sub: Any) -> None:
     _graph_arguments(p)
     p.set_defaults(func=run_demo)
 
-    p = sub.add_parser("echo", help="print labels as they arrive (time, C/NC, probability, duration, latency)")
+    p = sub.add_parser("echo", help="print labels as they arrive (time, C/NC, probability, duration, latency; "
+                       "provisional ones while the movement is under way, and cancellations)")
     p.add_argument("--namespace", default="", help="namespace of the graph")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.set_defaults(func=run_echo)
@@ -171,7 +172,8 @@ def run_echo(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     try:
-        print("waiting for labels on carefulness/labels (Ctrl-C to stop)", flush=True)
+        print("waiting for labels on carefulness/labels and provisional ones on carefulness/early_labels "
+              "(Ctrl-C to stop)", flush=True)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
