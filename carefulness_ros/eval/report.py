@@ -81,6 +81,37 @@ def _timeline_png(outcome: BagOutcome, path: Path, seconds: float = 90.0) -> Non
     plt.close(fig)
 
 
+def _early_png(results: dict[str, Any], path: Path) -> bool:
+    """Accuracy of what was known against time since onset and against the fraction of the movement seen."""
+    groups = {"all": results, **{f"{name}": g for name, g in results.get("per_scenario", {}).items()}}
+    fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.2), sharey=True)
+    drawn = False
+    for ax, key, xlabel in ((axes[0], "by_time_since_onset_s", "time since onset [s]"),
+                            (axes[1], "by_fraction_seen", "fraction of the movement seen")):
+        for name, group in groups.items():
+            table = group.get("early_recognition", {}).get(key, {})
+            points = [(float(x), row["accuracy"]) for x, row in table.items() if row.get("accuracy") is not None]
+            if points:
+                xs, ys = zip(*points, strict=True)
+                ax.plot(xs, [100 * y for y in ys], marker="o", lw=1.6 if name == "all" else 0.9, label=name)
+                drawn = True
+        final = results.get("classification", {}).get("accuracy")
+        if final is not None:
+            ax.axhline(100 * final, color="gray", ls="--", lw=0.8, label="final label (all)")
+            ax.axhline(90 * final, color="gray", ls=":", lw=0.8, label="90% of final")
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("accuracy on detected transports [%]")
+    axes[0].set_ylim(0, 105)
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Early recognition: the label from the V(t) seen so far (the final one once the movement ended)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return drawn
+
+
 def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: Path,
                  timelines: int = 3) -> Path:
     out.mkdir(parents=True, exist_ok=True)
@@ -110,6 +141,9 @@ def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: P
                 lines += [f"![{name}](kinematics_{name}.png)", "",
                           f"{name}: MD p = {k['MD']['p_value']}, AD/MD p = {k['AD_MD']['p_value']} "
                           f"({k['test']})", ""]
+    if results.get("annotated") and _early_png(results, out / "early_recognition.png"):
+        lines += ["## Early recognition (accuracy against time since onset and fraction seen)", "",
+                  "![early recognition](early_recognition.png)", ""]
     lines += ["## V(t) timelines", ""]
     for i, o in enumerate([o for o in outcomes if o.features is not None][:timelines]):
         _timeline_png(o, out / f"timeline_{i}.png")
