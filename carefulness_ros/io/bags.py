@@ -138,8 +138,8 @@ def open_reader(path: Path) -> AnyReader:
     problems = verify(path) if path.is_dir() else []
     cause: Exception | None = None
     if not problems:
-        reader = AnyReader([path], default_typestore=typestore())
         try:
+            reader = AnyReader([path], default_typestore=typestore())
             reader.open()
             return GuardedReader(path, reader)  # type: ignore[return-value]
         except Exception as err:  # rosbags, sqlite (apsw), yaml and OS errors all mean the same to the user

@@ -88,7 +88,7 @@ class Damage:
         text = f"damaged bag: {count}"
         if self.lost:
             text += f", {self.lost} lost"
-        if ranges:
+        if ranges and self.lost != 0:
             text += f" (in {ranges})"
         found = [f"{loss.file} {loss.what}" for loss in self.losses[:3]]
         if len(self.losses) > 3:
@@ -258,7 +258,8 @@ class McapScan:
             self._lose((0, 0), (pos, 0), "has no MCAP magic at its start")
         self._records(buf, pos, data_end, None, top=True)
         if not self.complete and not any(loss.what.startswith("cut off") for loss in self.losses):
-            self._lose((self.size, 0), (sys.maxsize, 0), f"cut off at {_mb(self.size)} (no footer)")
+            self._lose((self.size, 0), (sys.maxsize, 0),
+                       f"ends at {_mb(self.size)} without a footer (cut off, or its end overwritten)")
         return self
 
     def _lose(self, start: tuple[int, int], end: tuple[int, int], what: str) -> None:
@@ -463,6 +464,9 @@ class SqliteScan:
         for kind, encoding, text in self._rows(
                 "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"):
             self.definitions[kind] = (encoding, text)
+        header = self.path.open("rb").read(100)
+        pages, page_size = int.from_bytes(header[28:32], "big"), int.from_bytes(header[16:18], "big") or 65536
+        cut = self.path.stat().st_size < pages * page_size
         top = self._rows("SELECT max(id) FROM messages")
         upper = max(self.expected_rows, int(top[0][0] or 0) if top else 0)
         last = 0
@@ -478,6 +482,9 @@ class SqliteScan:
             except sqlite3.Error:
                 last = self._skip(last, upper)
                 if last >= upper:
+                    if cut and self.losses:
+                        self.losses[-1].what = (f"cut off at {_mb(self.path.stat().st_size)} "
+                                                f"({_mb(pages * page_size)} when written)")
                     return self
 
     def _skip(self, last: int, upper: int) -> int:
