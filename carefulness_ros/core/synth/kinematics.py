@@ -155,3 +155,17 @@ def free_timing(rng: np.random.Generator, distance_m: float, subject: SubjectPro
     """Reaching or returning without an object: not-careful-like, near-symmetric."""
     a, b = beta_shape(float(rng.normal(0.48, 0.06)))
     return MovementTiming(natural_duration(distance_m, subject) * 0.9 * float(rng.normal(1.0, 0.1)), a, b)
+
+
+COUNTER_LAG = 0.4  # fraction of a movement the counter-moving segment lags behind the hand
+
+
+def counter_motion(tau: np.ndarray, a: float, b: float, lag: float = COUNTER_LAG) -> np.ndarray:
+    """How far a segment swinging against the hand is behind it, as a fraction of the hand's displacement.
+
+    The segment follows the hand's own progress profile started `lag` later and compressed into the rest of
+    the movement: zero at both ends, it grows while the hand accelerates (the segment moves against the hand)
+    and shrinks as the segment catches up (it moves with the hand, faster). The peak is about 0.4 at lag 0.4.
+    """
+    late = (np.asarray(tau, float) - lag) / (1.0 - lag)
+    return progress(tau, a, b) - progress(late, a, b)

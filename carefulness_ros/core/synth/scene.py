@@ -7,16 +7,25 @@ is at y = 0.75 from z = 0.30 to z = 1.05; the person sits behind it with the sho
 y ≈ 1.18. The hand works at 0.6–1.0 m from the camera, where 1 px ≈ 2.5–4 mm, so a hand moving at
 0.5 m/s moves at about 130–200 px/s and a 40 cm transport spans about 100–160 px. Each session draws
 a slightly different camera pose (±2.5° in pitch and yaw, ±1.5° in roll, ±3 cm in position).
+
+A Variation (core/synth/variation.py) adds what real cameras, rooms and people do differently; its defaults
+draw exactly the frames drawn without one.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
+
+from carefulness_ros.core.synth.variation import Variation
+
+if TYPE_CHECKING:
+    from carefulness_ros.core.synth.room import Lighting, Room
 
 WIDTH, HEIGHT = 320, 240
 HFOV_DEG = 64.0
@@ -27,11 +36,12 @@ SHOULDER_Y = 1.18
 SHOULDER_Z = 1.12
 SHIFT = 4  # drawing with 1/16-pixel precision: sub-pixel motion must not jump by whole pixels
 NOISE_BANK = 16
+WORKSPACE = (0.0, TABLE_Y + 0.08, 0.80)  # the centre of the scenarios' places (the scale)
 
 
-def _fixed(uv: np.ndarray) -> np.ndarray:
-    """Pixel coordinates as OpenCV fixed-point integers (SHIFT fractional bits)."""
-    return np.round(np.asarray(uv) * (1 << SHIFT)).astype(np.int32)
+def _fixed(uv: np.ndarray, shift: int = SHIFT) -> np.ndarray:
+    """Pixel coordinates as OpenCV fixed-point integers (`shift` fractional bits)."""
+    return np.round(np.asarray(uv) * (1 << shift)).astype(np.int32)
 
 
 def _rotation(pitch: float, yaw: float, roll: float) -> np.ndarray:
@@ -83,6 +93,14 @@ def random_camera(rng: np.random.Generator) -> Camera:
                   roll_deg=float(rng.uniform(-1.5, 1.5)))
 
 
+def camera_at_depth(camera: Camera, workspace_depth_m: float) -> Camera:
+    """The same camera slid along its optical axis until the workspace centre is `workspace_depth_m` in front."""
+    depth = float(camera.to_camera(np.asarray(WORKSPACE))[0, 2])
+    axis = camera.rotation()[2]  # the optical axis in world coordinates
+    position = np.asarray(camera.position) + (depth - workspace_depth_m) * axis
+    return dataclasses.replace(camera, position=tuple(float(v) for v in position))  # type: ignore[arg-type]
+
+
 @dataclass(frozen=True)
 class Box:
     """An axis-aligned box: furniture, containers, the scale, shelf boards, columns."""
@@ -96,6 +114,20 @@ class Box:
         c, s = np.asarray(self.center), np.asarray(self.size) / 2
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
         return c + signs * s
+
+
+@dataclass(frozen=True)
+class Quad:
+    """A flat coloured quadrilateral in the world (a poster, a door panel, a window slat), corners in order."""
+
+    corners: tuple[tuple[float, float, float], ...]
+    color: tuple[int, int, int]
+
+
+# the six faces of a Box as corner indices (4*x + 2*y + z sign bits), counter-clockwise seen from outside,
+# with their outward normals and shades
+_FACES = (((0, 2, 6, 4), (0, 0, -1), 1.0), ((5, 7, 3, 1), (0, 0, 1), 0.7), ((2, 3, 7, 6), (0, 1, 0), 1.15),
+          ((0, 4, 5, 1), (0, -1, 0), 0.6), ((0, 1, 3, 2), (-1, 0, 0), 0.8), ((4, 6, 7, 5), (1, 0, 0), 0.8))
 
 
 @dataclass(frozen=True)
@@ -176,8 +208,10 @@ class Pose:
     glass_in_hand: bool
 
 
-def elbow_position(shoulder: np.ndarray, hand: np.ndarray, upper: float, fore: float, side: int) -> np.ndarray:
-    """Two-link inverse kinematics with the elbow pointing down and out."""
+def elbow_position(shoulder: np.ndarray, hand: np.ndarray, upper: float, fore: float, side: int,
+                   swing: np.ndarray | None = None) -> np.ndarray:
+    """Two-link inverse kinematics with the elbow pointing down and out, then moved by `swing` [m] (a counter-
+    motion; the segments stretch or shorten by as much, which a single camera hardly sees)."""
     d_vec = hand - shoulder
     d = float(np.linalg.norm(d_vec))
     d = min(max(d, 1e-3), upper + fore - 1e-3)
@@ -187,40 +221,77 @@ def elbow_position(shoulder: np.ndarray, hand: np.ndarray, upper: float, fore: f
     pole = np.array([0.55 * side, -1.0, -0.25])
     n = pole - pole.dot(direction) * direction
     n /= max(float(np.linalg.norm(n)), 1e-6)
-    return shoulder + a * direction + h * n
+    elbow = shoulder + a * direction + h * n
+    return elbow if swing is None else elbow + swing
 
 
 class Renderer:
-    """Draws frames of one session: static background once, the person and glass per frame."""
+    """Draws frames of one session: static background once, the person and glass per frame.
+
+    `variation`, `room` and `lighting` (built by core/synth/room.py from a Variation) add the clutter, near
+    objects, passer-by, drawing mode, fresh noise and lighting changes; without them every frame is drawn
+    exactly as before. `seed` keys the per-frame noise and lighting draws.
+    """
 
     def __init__(self, camera: Camera, layout: Layout, skin: tuple[int, int, int],
                  sleeve: tuple[int, int, int], shirt: tuple[int, int, int], rng: np.random.Generator,
-                 noise_sigma: float = 2.5, gain: float = 1.0, tint: tuple[float, float, float] = (1, 1, 1)) -> None:
+                 noise_sigma: float = 2.5, gain: float = 1.0, tint: tuple[float, float, float] = (1, 1, 1),
+                 variation: Variation | None = None, room: Room | None = None, lighting: Lighting | None = None,
+                 seed: int = 0) -> None:
         self.camera = camera
         self.layout = layout
         self.skin, self.sleeve, self.shirt = skin, sleeve, shirt
-        self.noise_sigma = noise_sigma
+        self.variation = variation or Variation()
+        self._shift = SHIFT if self.variation.subpixel else 0
+        self._line = cv2.LINE_AA if self.variation.subpixel else cv2.LINE_8
+        self.noise_sigma = noise_sigma if self.variation.noise_sigma is None else self.variation.noise_sigma
         self.gain = gain
         self.tint = np.asarray(tint, dtype=np.float32)
         self._rng = rng
+        self._room = room
+        self._lighting = lighting
+        self._seed = seed
         # a bank of seeded noise frames, picked by frame time: deterministic, and cheap per frame
         # int8 holds these rounded values exactly (|noise| <= 127 is > 30 sigma) in a quarter of float32's memory
+        # (drawn even when a Variation's fresh noise replaces it, so the rest of the scene keeps its random draws)
         self._noise = np.clip(np.round(rng.normal(0.0, noise_sigma, (NOISE_BANK, HEIGHT, WIDTH, 3))), -127,
                               127).astype(np.int8) if noise_sigma > 0 else None
+        if self.variation.noise_sigma is not None:
+            self._noise = None
+        self._far: np.ndarray | None = None  # pixels behind the table, where a passer-by can be seen
         self._background = self._draw_background(rng)
         self._fixed = [b for b in layout.boxes if not b.occluder]
         self._occluders = [b for b in layout.boxes if b.occluder]
 
+    def _px(self, uv: np.ndarray) -> np.ndarray:
+        return _fixed(uv, self._shift)
+
     def _draw_background(self, rng: np.random.Generator) -> np.ndarray:
         img = np.empty((HEIGHT, WIDTH, 3), np.uint8)
         wall = np.array([150, 160, 170]) + rng.normal(0, 12, 3)
+        room = self._room
+        if room is not None and room.wall is not None:
+            wall = np.asarray(room.wall, float)
+        self.wall_color = tuple(int(c) for c in np.clip(wall, 0, 255))
         ramp = np.linspace(1.08, 0.85, HEIGHT)[:, None, None]
         img[:] = np.clip(wall * ramp, 0, 255).astype(np.uint8)
+        near: list[np.ndarray] = []  # a mask of what is nearer than a passer-by
+        if room is not None:
+            for item in [*room.clutter, *room.floor]:
+                self._shape(img, item)
+            near = [np.zeros((HEIGHT, WIDTH), np.uint8)] if room.walker is not None else []
+            for item in room.table_base:
+                self._shape(img, item)
+                for mask in near:
+                    self._shape(mask, item, 255)
         table = np.array([[TABLE_X[0], TABLE_Y, TABLE_Z[0]], [TABLE_X[1], TABLE_Y, TABLE_Z[0]],
                           [TABLE_X[1], TABLE_Y, TABLE_Z[1]], [TABLE_X[0], TABLE_Y, TABLE_Z[1]]])
         uv, _ = self.camera.project(table)
         top = tuple(int(c) for c in np.clip(np.array([120, 140, 160]) + rng.normal(0, 20, 3), 0, 255))
-        cv2.fillConvexPoly(img, _fixed(uv), top, cv2.LINE_AA, SHIFT)
+        cv2.fillConvexPoly(img, self._px(uv), top, self._line, self._shift)
+        if near:
+            cv2.fillConvexPoly(near[0], self._px(uv), 255, self._line, self._shift)
+            self._far = (near[0] < 128)[..., None]
         # a fixed, low-contrast texture (wood grain, wall paint) so the scene is not flat
         texture = cv2.GaussianBlur(rng.normal(0, 6, (HEIGHT, WIDTH)).astype(np.float32), (0, 0), 1.2)
         img = np.clip(img.astype(np.float32) + texture[..., None], 0, 255).astype(np.uint8)
@@ -231,36 +302,60 @@ class Renderer:
         uv, z = self.camera.project(c)
         if (z < 0.05).any():
             return
-        p = _fixed(uv)
+        p = self._px(uv)
         # corners are indexed by (x, y, z) sign bits: 4*x + 2*y + z
         faces = [((0, 2, 6, 4), 1.0), ((2, 3, 7, 6), 1.15), ((0, 1, 3, 2), 0.8), ((4, 5, 7, 6), 0.8)]
         base = np.asarray(box.color, np.float32)
         for idx, shade in faces:
             color = tuple(int(v) for v in np.clip(base * shade, 0, 255))
-            cv2.fillConvexPoly(img, p[list(idx)], color, cv2.LINE_AA, SHIFT)
+            cv2.fillConvexPoly(img, p[list(idx)], color, self._line, self._shift)
+
+    def _shape(self, img: np.ndarray, shape: Box | Quad, value: int | None = None) -> None:
+        """A Box (only its faces turned to the camera) or a Quad, of the room; `value` paints a mask instead."""
+        eye = np.asarray(self.camera.position)
+        if isinstance(shape, Quad):
+            corners = np.asarray(shape.corners, float)
+            uv, z = self.camera.project(corners)
+            if (z > 0.05).all():
+                cv2.fillConvexPoly(img, self._px(uv), shape.color if value is None else value, self._line, self._shift)
+            return
+        c = shape.corners()
+        uv, z = self.camera.project(c)
+        if (z < 0.05).any():
+            return
+        p = self._px(uv)
+        base = np.asarray(shape.color, np.float32)
+        center, half = np.asarray(shape.center), np.asarray(shape.size) / 2
+        for idx, normal, shade in _FACES:
+            n = np.asarray(normal, float)
+            if n.dot(eye - (center + n * half)) <= 0:
+                continue  # turned away from the camera
+            color: tuple[int, ...] | int = tuple(int(v) for v in np.clip(base * shade, 0, 255)) if value is None \
+                else value
+            cv2.fillConvexPoly(img, p[list(idx)], color, self._line, self._shift)
 
     def _limb(self, img: np.ndarray, a: np.ndarray, b: np.ndarray, width_m: float,
               color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(np.stack([a, b]))
         f = self.camera.focal_px
         w = max(2, round(f * width_m / float(z.mean())))
-        p = _fixed(uv)
+        p = self._px(uv)
         p0, p1 = (int(p[0, 0]), int(p[0, 1])), (int(p[1, 0]), int(p[1, 1]))
         dark = tuple(int(c * 0.65) for c in color)
         light = tuple(int(min(255, c * 1.15)) for c in color)
-        cv2.line(img, p0, p1, dark, w, cv2.LINE_AA, SHIFT)
-        cv2.line(img, p0, p1, color, max(1, int(w * 0.7)), cv2.LINE_AA, SHIFT)
-        o = round(-w * 0.15 * (1 << SHIFT))
-        cv2.line(img, (p0[0] + o, p0[1] + o), (p1[0] + o, p1[1] + o), light, max(1, int(w * 0.25)), cv2.LINE_AA,
-                 SHIFT)
+        cv2.line(img, p0, p1, dark, w, self._line, self._shift)
+        cv2.line(img, p0, p1, color, max(1, int(w * 0.7)), self._line, self._shift)
+        o = round(-w * 0.15 * (1 << self._shift))
+        cv2.line(img, (p0[0] + o, p0[1] + o), (p1[0] + o, p1[1] + o), light, max(1, int(w * 0.25)), self._line,
+                 self._shift)
 
     def _blob(self, img: np.ndarray, center: np.ndarray, radius_m: float, color: tuple[int, int, int]) -> None:
         uv, z = self.camera.project(center[None])
-        r = max(2.0, self.camera.focal_px * radius_m / float(z[0])) * (1 << SHIFT)
-        c = _fixed(uv)[0]
+        r = max(2.0, self.camera.focal_px * radius_m / float(z[0])) * (1 << self._shift)
+        c = self._px(uv)[0]
         cx, cy = int(c[0]), int(c[1])
-        cv2.circle(img, (cx, cy), round(r), tuple(int(v * 0.7) for v in color), -1, cv2.LINE_AA, SHIFT)
-        cv2.circle(img, (cx - round(r / 4), cy - round(r / 4)), round(r * 0.75), color, -1, cv2.LINE_AA, SHIFT)
+        cv2.circle(img, (cx, cy), round(r), tuple(int(v * 0.7) for v in color), -1, self._line, self._shift)
+        cv2.circle(img, (cx - round(r / 4), cy - round(r / 4)), round(r * 0.75), color, -1, self._line, self._shift)
 
     def _glass(self, img: np.ndarray, base: np.ndarray, full: bool) -> None:
         top = base + np.array([0.0, 0.11, 0.0])
@@ -275,11 +370,28 @@ class Renderer:
             if not full:  # coins at the bottom
                 k = max(1, (v0 - v1) // 4)
                 img[max(0, v0 - k):max(0, v0), max(0, u0 - half):max(0, u0 + half)] = (60, 150, 185)
-        cv2.rectangle(img, (u0 - half, v1), (u0 + half, v0), (230, 230, 235), 1, cv2.LINE_AA)
+        cv2.rectangle(img, (u0 - half, v1), (u0 + half, v0), (230, 230, 235), 1, self._line)
 
-    def render(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:
-        """One BGR frame with lighting and camera noise."""
+    def _walker(self, img: np.ndarray, t_s: float) -> None:
+        walker = self._room.walker if self._room is not None else None
+        figure = walker.figure(t_s) if walker is not None else None
+        if walker is None or figure is None or self._far is None:
+            return
+        layer = img.copy()
+        wall = np.asarray(self.wall_color, float)
+        for a, b, width_m, color in figure:
+            shade = tuple(int(c) for c in wall + walker.contrast * (np.asarray(color, float) - wall))
+            uv, z = self.camera.project(np.stack([a, b]))
+            w = max(1, round(self.camera.focal_px * width_m / float(z.mean())))
+            p = self._px(uv)
+            cv2.line(layer, (int(p[0, 0]), int(p[0, 1])), (int(p[1, 0]), int(p[1, 1])), shade, w, self._line,
+                     self._shift)
+        np.copyto(img, layer, where=self._far)
+
+    def draw(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:
+        """One BGR frame of the scene before the camera's gain, lighting, noise."""
         img = self._background.copy()
+        self._walker(img, t_s)
         for box in self._fixed:
             self._box(img, box)
         shift = pose.torso_shift
@@ -289,7 +401,7 @@ class Renderer:
         r_sh = np.array([shift[0] + hw, SHOULDER_Y + shift[1], SHOULDER_Z + shift[2]])
         hips = [np.array([shift[0] + s * hw * 0.85, TABLE_Y - 0.02, SHOULDER_Z + 0.05]) for s in (1, -1)]
         uv, _ = self.camera.project(np.stack([l_sh, r_sh, *hips]))
-        cv2.fillConvexPoly(img, _fixed(uv), self.shirt, cv2.LINE_AA, SHIFT)
+        cv2.fillConvexPoly(img, self._px(uv), self.shirt, self._line, self._shift)
         self._blob(img, np.array([shift[0], SHOULDER_Y + 0.24 + shift[1], SHOULDER_Z + shift[2] + 0.02]), 0.085,
                    self.skin)
         other_sh = l_sh if side > 0 else r_sh
@@ -305,6 +417,13 @@ class Renderer:
                 in_front.append(box)
             else:
                 self._box(img, box)
+        near_in_front = []
+        for reference, boxes in self._room.near if self._room is not None else []:
+            if float(self.camera.to_camera(reference[None])[0, 2]) < hand_depth:
+                near_in_front.append(boxes)
+            else:
+                for b in boxes:
+                    self._shape(img, b)
         if not pose.glass_in_hand:
             self._glass(img, pose.glass, pose.glass_full)
         self._limb(img, pose.shoulder, pose.elbow, 0.09, self.sleeve)
@@ -314,11 +433,29 @@ class Renderer:
         self._blob(img, pose.hand, 0.045, self.skin)
         for box in in_front:
             self._box(img, box)
-        return self._finish(img, t_s)
+        for boxes in near_in_front:
+            for b in boxes:
+                self._shape(img, b)
+        return img
 
-    def _finish(self, img: np.ndarray, t_s: float) -> np.ndarray:
+    def render(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:
+        """One BGR frame with lighting and camera noise."""
+        return self.finish(self.draw(pose, side, t_s), t_s)
+
+    def finish(self, img: np.ndarray, t_s: float) -> np.ndarray:
+        """The camera's part: gain, white balance and lighting, sensor noise, 8-bit output."""
         out = img.astype(np.float32)
-        out *= self.gain * self.tint
+        if self._lighting is None:
+            out *= self.gain * self.tint
+        else:
+            out *= self.gain * self.tint * self._lighting.gains(t_s)
         if self._noise is not None:
             out += self._noise[(round(t_s * 1000) * 2654435761) % NOISE_BANK]
+        elif self.variation.noise_sigma:
+            noise = np.empty_like(out)
+            cv2.setRNGSeed((self._seed * 2654435761 + round(t_s * 1e6)) % 2147483647)  # fresh, but reproducible
+            sigma = float(self.noise_sigma)
+            cv2.randn(noise, np.zeros(3), np.full(3, sigma))
+            out += noise
         return np.clip(out, 0, 255).astype(np.uint8)
+

@@ -4,10 +4,14 @@ Per subject (paper Sec. 3): Shelves and Simple Table 32 transports (16 careful, 
 Table 16 (8 and 8); light (167 g) and heavy (667 g) glasses in both classes. Datasets: a training set of
 14 subjects (two Shelves sessions each, ~900 transports) and evaluation groups of other subjects,
 G1 (5: Shelves and Simple Table) and G2 (6: Shelves and Advanced Table), as in the paper's counts.
+The variation datasets `vtune` (training subjects, for choosing front-end defaults), `variation` (held out)
+and `still` (held out, nobody moving) draw each session's Variation knobs as documented in
+core/synth/variation.py.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -20,6 +24,7 @@ from carefulness_ros.core.synth.kinematics import (
     CarefulnessEffect,
     MovementTiming,
     SubjectProfile,
+    counter_motion,
     free_timing,
     progress,
     random_subject,
@@ -27,20 +32,25 @@ from carefulness_ros.core.synth.kinematics import (
     transport_timing,
 )
 from carefulness_ros.core.synth.scene import (
+    HEIGHT,
     SCENARIOS,
     SHOULDER_Y,
     SHOULDER_Z,
     TABLE_Y,
+    WIDTH,
     Camera,
     Layout,
     Pose,
     Renderer,
+    camera_at_depth,
     elbow_position,
     make_layout,
     random_camera,
 )
+from carefulness_ros.core.synth.variation import Variation, draw_variation
 
 GRIP = np.array([0.0, 0.05, 0.045])  # hand grip point relative to the glass base (towards the person)
+MAX_SWING_M = 0.25  # the elbow's counter-motion stays within this of where the arm would put it
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,7 @@ class SessionPlan:
     glass_track: tuple[tuple[float, float, np.ndarray, bool, bool], ...]  # (t0, t1, base, full, in hand)
     duration_s: float
     side: int  # -1: the arm appears on the robot's left (a right-handed person), +1 on its right
+    variation: Variation = dataclasses.field(default_factory=Variation)  # how it is drawn (`camera` includes it)
 
     @property
     def transports(self) -> list[Movement]:
@@ -129,14 +140,23 @@ def _path(start: np.ndarray, end: np.ndarray, lift: float, bulge: np.ndarray) ->
 
 
 def plan_session(scenario: str, subject: SubjectProfile, seed: int,
-                 effect: CarefulnessEffect | None = None, trials: int | None = None) -> SessionPlan:
-    """Lay out the trials, paths and timings of one session (the first `trials` only, if given)."""
+                 effect: CarefulnessEffect | None = None, trials: int | None = None,
+                 variation: Variation | None = None, duration_s: float | None = None) -> SessionPlan:
+    """Lay out the trials, paths and timings of one session (the first `trials` only, if given).
+
+    `variation` changes how it is drawn (and, with workspace_distance_m, where the camera is), never the
+    plan itself; `duration_s` makes the session at least that long, the person resting after the last trial
+    (`trials=0` with it: a session of rest only).
+    """
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; use one of {', '.join(SCENARIOS)}")
+    variation = variation or Variation()
     rng = np.random.default_rng(seed)
     effect = effect or SCENARIO_EFFECTS[scenario]
     layout = make_layout(scenario, rng)
     camera = random_camera(rng)
+    if variation.workspace_distance_m is not None:
+        camera = camera_at_depth(camera, variation.workspace_distance_m)
     side = 1 if subject.left_handed else -1
     rest = np.array([side * 0.17, TABLE_Y + 0.03, 0.93])
     amp = subject.amplitude_factor
@@ -184,21 +204,36 @@ def plan_session(scenario: str, subject: SubjectProfile, seed: int,
                                   _path(grip_dst, rest, 0.05 * amp, np.array([0.0, 0.0, 0.02])), timing))
         glass_track.append((t1, t + timing.duration_s + 0.01, p_dst, careful, False))
         t += timing.duration_s + pause(subject.rest_s)
-    return SessionPlan(scenario, subject, camera, seed, tuple(movements), tuple(glass_track), t + 0.5, side)
+    duration = max(t + 0.5, duration_s or 0.0)
+    return SessionPlan(scenario, subject, camera, seed, tuple(movements), tuple(glass_track), duration, side,
+                       variation)
 
 
 class SessionRenderer:
-    """Frames of a planned session at any camera rate."""
+    """Frames of a planned session at any camera rate, drawn with the plan's Variation.
+
+    `pose_at(t).hand` is the hand drawn in the frame at time t (with motion blur: at the middle of the
+    exposure), seen by `plan.camera`. `jpeg_quality` (0: none) overrides the Variation's.
+    """
 
     def __init__(self, plan: SessionPlan, jpeg_quality: int = 0) -> None:
+        from carefulness_ros.core.synth.room import build_room, lighting
+
         self.plan = plan
+        v = plan.variation
         rng = np.random.default_rng(plan.seed + 7919)
         s = plan.subject
-        self._renderer = Renderer(plan.camera, make_layout(plan.scenario, np.random.default_rng(plan.seed)),
+        self._layout = make_layout(plan.scenario, np.random.default_rng(plan.seed))
+        self._renderer = Renderer(plan.camera, self._layout,
                                   s.skin_bgr, s.sleeve_bgr, s.shirt_bgr, rng,
                                   noise_sigma=float(rng.uniform(1.5, 3.5)), gain=float(rng.uniform(0.85, 1.15)),
-                                  tint=tuple(float(x) for x in rng.uniform(0.92, 1.08, 3)))  # type: ignore[arg-type]
-        self._jpeg_quality = jpeg_quality
+                                  tint=tuple(float(x) for x in rng.uniform(0.92, 1.08, 3)),  # type: ignore[arg-type]
+                                  variation=v, room=build_room(v, plan.camera, plan.duration_s, plan.seed),
+                                  lighting=lighting(v, plan.seed), seed=plan.seed)
+        self._jpeg_quality = jpeg_quality or v.jpeg_quality
+        # motion blur: sub-frames every 2.5 ms or less across the exposure
+        self._exposure_offsets = (np.linspace(-0.5, 0.5, 1 + math.ceil(v.exposure_ms / 2.5)) * v.exposure_ms * 1e-3
+                                  if v.exposure_ms > 0 else None)
         self._tremor_phase = rng.uniform(0, 2 * math.pi, 3)
         self._tremor_hz = rng.uniform(8.0, 12.0, 3)
         shoulder_x = plan.side * s.shoulder_half_width_m
@@ -209,6 +244,8 @@ class SessionRenderer:
 
     def hand_at(self, t_s: float) -> tuple[np.ndarray, Movement | None]:
         moves = self.plan.movements
+        if not moves:
+            return self._rest.copy(), None
         while self._idx + 1 < len(moves) and moves[self._idx + 1].start_s <= t_s:
             self._idx += 1
         while self._idx > 0 and moves[self._idx].start_s > t_s:
@@ -227,14 +264,25 @@ class SessionRenderer:
         hand = hand + tremor_m * np.sin(2 * math.pi * self._tremor_hz * t_s + self._tremor_phase)
         lean = 0.12 * (hand - self._rest) * np.array([0.4, 0.2, 1.0])  # the trunk follows a far reach a little
         shoulder = self._shoulder + lean
-        s = self.plan.subject
-        elbow = elbow_position(shoulder, hand, s.upper_arm_m, s.forearm_m, self.plan.side)
+        s, v = self.plan.subject, self.plan.variation
+        swing = None
+        if moving is not None and (v.elbow_counter > 0 or v.shoulder_counter > 0):
+            tau = (t_s - moving.start_s) / (moving.end_s - moving.start_s)
+            behind = float(counter_motion(np.asarray(tau), moving.timing.a, moving.timing.b))
+            against = -(moving.controls[-1] - moving.controls[0]) * behind
+            shoulder = shoulder + v.shoulder_counter * against
+            swing = v.elbow_counter * against
+            swing *= min(1.0, MAX_SWING_M / max(float(np.linalg.norm(swing)), 1e-9))
+        elbow = elbow_position(shoulder, hand, s.upper_arm_m, s.forearm_m, self.plan.side, swing)
         glass, full, in_hand = self._glass_at(t_s, hand)
         return Pose(shoulder=shoulder, elbow=elbow, hand=hand, other_hand=self._other_hand + lean * 0.3,
                     torso_shift=lean, glass=glass, glass_full=full, glass_in_hand=in_hand)
 
     def _glass_at(self, t_s: float, hand: np.ndarray) -> tuple[np.ndarray, bool, bool]:
         track = self.plan.glass_track
+        if not track:  # nobody moves: the glass stands where the first trial would have found it
+            place = self._layout.home or next(iter(self._layout.places))
+            return np.asarray(self._layout.places[place]), True, False
         for t0, t1, base, full, in_hand in track:
             if t0 <= t_s < t1:
                 return (hand - GRIP if in_hand else base), full, in_hand
@@ -242,7 +290,13 @@ class SessionRenderer:
         return last[2], last[3], False
 
     def frame(self, t_s: float) -> np.ndarray:
-        img = self._renderer.render(self.pose_at(t_s), self.plan.side, t_s)
+        if self._exposure_offsets is None:
+            img = self._renderer.render(self.pose_at(t_s), self.plan.side, t_s)
+        else:  # the sensor integrates the scene over the exposure
+            acc = np.zeros((HEIGHT, WIDTH, 3), np.float32)
+            for dt in self._exposure_offsets:
+                acc += self._renderer.draw(self.pose_at(t_s + dt), self.plan.side, t_s + dt)
+            img = self._renderer.finish(acc / len(self._exposure_offsets), t_s)
         if self._jpeg_quality:
             _ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
             img = cv2.imdecode(buf, cv2.IMREAD_COLOR)  # type: ignore[assignment]
@@ -265,6 +319,8 @@ class SessionSpec:
     subject: SubjectProfile
     seed: int
     trials: int | None = None  # None: the full protocol
+    variation: Variation = dataclasses.field(default_factory=Variation)  # how it is drawn
+    duration_s: float | None = None  # at least this long (rest after the last trial)
 
 
 def _subject(dataset_seed: int, group: str, index: int, left_handed_p: float) -> SubjectProfile:
@@ -272,8 +328,37 @@ def _subject(dataset_seed: int, group: str, index: int, left_handed_p: float) ->
     return random_subject(np.random.default_rng(key), f"{group}-{index + 1:02d}", left_handed_p)
 
 
+VARIATION_TRIALS = 6  # trials per session of the variation datasets: a few minutes to render each dataset
+VARIATION_SUBJECTS = 7
+STILL_SESSIONS, STILL_S = 8, 75.0  # 10 minutes of rest in all
+
+
+def _variation_sessions(name: str, seed: int) -> list[SessionSpec]:
+    """vtune: training subjects, new seeds, knobs of set A; variation: new subjects, set B; still: rest only."""
+    specs: list[SessionSpec] = []
+    if name == "still":
+        for i in range(STILL_SESSIONS):
+            rng = np.random.default_rng([seed, sum(map(ord, name)), i])
+            specs.append(SessionSpec(name, "still", SCENARIOS[i % len(SCENARIOS)], _subject(seed, name, i, 0.1),
+                                     seed * 1000 + 980 + i, 0, draw_variation(name, rng), STILL_S))
+        return specs
+    for i in range(VARIATION_SUBJECTS):
+        if name == "vtune":  # every other training subject, sessions seeded apart from theirs
+            subject, base = _subject(seed, "train", 2 * i, 0.07), seed * 1000 + 2 * i * 10 + 5
+        else:
+            subject, base = _subject(seed, name, i, 0.1), seed * 1000 + 900 + i * 10
+        for k, scenario in enumerate(("shelves", "advanced_table", "simple_table")):
+            rng = np.random.default_rng([seed, sum(map(ord, name)), i, k])
+            specs.append(SessionSpec(name, name, scenario, subject, base + k, VARIATION_TRIALS,
+                                     draw_variation(name, rng)))
+    return specs
+
+
 def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
-    """The paper-like datasets: 'train' (14 subjects) or 'g1' / 'g2' (evaluation groups of new subjects)."""
+    """The paper-like datasets 'train' (14 subjects), 'g1' / 'g2' (evaluation groups of new subjects), and the
+    variation datasets 'vtune', 'variation', 'still' (core/synth/variation.py says which is which)."""
+    if name in ("vtune", "variation", "still"):
+        return _variation_sessions(name, seed)
     specs: list[SessionSpec] = []
     if name == "train":
         for i in range(14):
@@ -287,7 +372,7 @@ def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
             specs += [SessionSpec(name, name.upper(), "shelves", subject, base),
                       SessionSpec(name, name.upper(), second, subject, base + 1)]
     else:
-        raise ValueError(f"unknown dataset {name!r}; use train, g1 or g2")
+        raise ValueError(f"unknown dataset {name!r}; use train, g1, g2, vtune, variation or still")
     return specs
 
 
