@@ -112,6 +112,23 @@ def _early_png(results: dict[str, Any], path: Path) -> bool:
     return drawn
 
 
+def _early_markdown(results: dict[str, Any]) -> list[str]:
+    """The early_recognition table of the results as Markdown: accuracy [%] (n) per group."""
+    groups = {"all": results, **results.get("per_scenario", {}), **results.get("per_subject", {})}
+    first = results.get("early_recognition", {})
+    times, fractions = list(first.get("by_time_since_onset_s", {})), list(first.get("by_fraction_seen", {}))
+    head = ["group", *(f"{t} s" for t in times), *(f"{100 * float(f):.0f}% seen" for f in fractions)]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, group in groups.items():
+        table = group.get("early_recognition")
+        if not table:
+            continue
+        cells = [table["by_time_since_onset_s"][t] for t in times] + [table["by_fraction_seen"][f] for f in fractions]
+        out.append("| " + " | ".join([name, *(f"{100 * c['accuracy']:.1f} ({c['n']})" if c["accuracy"] is not None
+                                              else "-" for c in cells)]) + " |")
+    return out
+
+
 def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: Path,
                  timelines: int = 3) -> Path:
     out.mkdir(parents=True, exist_ok=True)
@@ -143,7 +160,7 @@ def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: P
                           f"({k['test']})", ""]
     if results.get("annotated") and _early_png(results, out / "early_recognition.png"):
         lines += ["## Early recognition (accuracy against time since onset and fraction seen)", "",
-                  "![early recognition](early_recognition.png)", ""]
+                  "![early recognition](early_recognition.png)", "", *_early_markdown(results), ""]
     lines += ["## V(t) timelines", ""]
     for i, o in enumerate([o for o in outcomes if o.features is not None][:timelines]):
         _timeline_png(o, out / f"timeline_{i}.png")

@@ -58,7 +58,8 @@ def test_period_and_first_label_are_taken_from_the_config() -> None:
     elapsed = [p.elapsed_s for p in prefixes]
     assert elapsed[0] == pytest.approx(1.0, abs=1e-3)  # sample 15 is exactly 1 s in
     # each label is the first sample at or after 1.0 + 0.1 j s: 0.1 s is 1.5 samples, so steps of 2, 1, 2, 1 ...
-    assert [round(e * 15) for e in elapsed] == [15, 17, 18, 20, 21, 23, 24, 26, 27, 29, 30, 32, 33, 35, 36, 38, 39]  # 40 samples: 0..39
+    expected = [15, 17, 18, 20, 21, 23, 24, 26, 27, 29, 30, 32, 33, 35, 36, 38, 39]  # 40 samples: 0..39
+    assert [round(e * 15) for e in elapsed] == expected
 
 
 def test_a_movement_shorter_than_the_first_label_leaves_no_trace_downstream() -> None:
@@ -135,7 +136,7 @@ def test_offline_labels_of_a_session_end_every_series() -> None:
     speeds: list[float] = []
     for _ in range(12):
         speeds += [0.0] * int(rng.integers(3, 10)) + list(rng.uniform(10, 60, int(rng.integers(4, 40))))
-    stamps, v = series(speeds + [0.0])  # ends at rest (a stream cut mid-movement leaves its series open)
+    stamps, v = series([*speeds, 0.0])  # ends at rest (a stream cut mid-movement leaves its series open)
     events = early_events(stamps, v, SegmentationConfig(max_duration_s=2.0))
     labels = early_labels(events, lambda s: ("C", 0.9) if len(s) % 2 else ("NC", 0.2))
     finals = {e.segment.start_ns for e in events if isinstance(e, FinalSegment)}
