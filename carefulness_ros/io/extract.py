@@ -20,7 +20,7 @@ from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
 from carefulness_ros.core.segmentation import Segment
 from carefulness_ros.io.annotations import read_csv
 from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader, read_annotations
-from carefulness_ros.io.errors import BagError, ImageError
+from carefulness_ros.io.errors import BagError, ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
 CACHE_VERSION = "5"  # 4: flow rounded to float16 by the stage; 5: frames timed by io.bags.FrameClock
@@ -207,7 +207,7 @@ def _extract_job(job: tuple[Path, PipelineConfig, str | None, Path | None, bool]
     path, config, topic, annotations, use_cache = job
     try:
         return ExtractOutcome(path, extract(path, config, topic, annotations, use_cache))
-    except (BagError, ImageError) as err:
+    except IoError as err:  # bag, image and annotation errors already name their file
         return ExtractOutcome(path, None, str(err))
     except Exception as err:  # unexpected damage inside a worker must not kill the whole run
         return ExtractOutcome(path, None, f"{path}: {type(err).__name__}: {err}")

@@ -25,24 +25,41 @@ STILL_S = 0.5  # the pattern rests this long before and after it moves
 MOVE_S = 1.5
 
 
-def moving_pattern(width: int, height: int, fps: float) -> list[np.ndarray]:
-    """BGR frames: a bright rectangle at rest, sliding across a textured background for 1.5 s, at rest again."""
+def moving_pattern(width: int, height: int, fps: float, moves: int = 1) -> list[np.ndarray]:
+    """BGR frames: a bright rectangle at rest for 0.5 s, sliding across a textured background for 1.5 s, at rest
+    again; with `moves` > 1 it slides back and forth, resting 1 s between movements (see movement_spans)."""
     rng = np.random.default_rng(7)
     texture = cv2.GaussianBlur(rng.integers(30, 150, (height, width), dtype=np.uint8), (0, 0), 1.5)
     background = cv2.cvtColor(texture, cv2.COLOR_GRAY2BGR)
     w, h = width // 5, height // 3
     x0, x1 = width // 10, width - width // 10 - w
     y = height // 3
+    spans = movement_spans(moves)
     frames = []
-    n = round((2 * STILL_S + MOVE_S) * fps)
-    for i in range(n):
-        t = i / fps
-        progress = min(max((t - STILL_S) / MOVE_S, 0.0), 1.0)
-        x = round(x0 + (x1 - x0) * progress)
+    for i in range(round((spans[-1][1] + STILL_S) * fps)):
+        x = round(x0 + (x1 - x0) * _across(i / fps, spans))
         frame = background.copy()
         frame[y:y + h, x:x + w] = (235, 245, 250)
         frames.append(frame)
     return frames
+
+
+def _across(t: float, spans: list[tuple[float, float]]) -> float:
+    """How far across the rectangle is at time t: 0 at the left, 1 at the right; movements alternate."""
+    share = 0.0
+    for k, (start, end) in enumerate(spans):
+        goal = 1.0 if k % 2 == 0 else 0.0
+        if t < start:
+            break
+        if t < end:
+            return share + (goal - share) * (t - start) / (end - start)
+        share = goal
+    return share
+
+
+def movement_spans(moves: int = 1) -> list[tuple[float, float]]:
+    """(start, end) [s from the first frame] of each movement of moving_pattern."""
+    return [(STILL_S + k * (MOVE_S + 1.0), STILL_S + k * (MOVE_S + 1.0) + MOVE_S) for k in range(moves)]
 
 
 def _time(ns: int) -> Any:

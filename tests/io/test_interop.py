@@ -19,6 +19,7 @@ from carefulness_ros.core.pipeline import PipelineConfig
 from carefulness_ros.io.bags import FrameClock, ReadReport, open_reader, raw_header_stamp, with_header_stamp
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.extract import BagFeatures, extract
+from carefulness_ros.io.images import SUPPORTED_ENCODINGS
 from tests.io.foreign_bags import (
     EPOCH_NS,
     MOVE_S,
@@ -26,6 +27,7 @@ from tests.io.foreign_bags import (
     STORE,
     Stream,
     camera_stream,
+    movement_spans,
     moving_pattern,
     write_mcap_plain,
     write_mcap_ros2,
@@ -276,3 +278,207 @@ def test_a_bare_mcap_file_lists_its_topics(tmp_path: Path) -> None:
         assert [(c.topic, c.msgtype, c.msgcount) for c in reader.connections] == [(TOPIC, "sensor_msgs/msg/Image", 62)]
     finally:
         reader.close()
+
+
+# --- the commands: a representative subset of the matrix through evaluate, evaluate --through-ros, replay, train
+
+
+def _csv(path: Path, moves: int = 1, labels: tuple[str, ...] = ("C",), subject: str = "") -> Path:
+    """An annotation CSV marking each movement of the pattern as a transport (labels cycle through `labels`)."""
+    rows = ["start_s,end_s,movement,label" + (",subject" if subject else "")]
+    for k, (start, end) in enumerate(movement_spans(moves)):
+        rows.append(f"{start},{end},transport,{labels[k % len(labels)]}" + (f",{subject}" if subject else ""))
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _command(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, list[str]]:
+    """Exit status, stdout and the lines of stderr of one `carefulness` command run in this process."""
+    from carefulness_ros.cli.main import run
+
+    status = run(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, [line for line in err.splitlines() if line.strip()]
+
+
+def _results(path: Path) -> dict[str, Any]:
+    import json
+
+    results: dict[str, Any] = json.loads(path.read_text())
+    return results
+
+
+def _spans(results: dict[str, Any]) -> list[tuple[float, float]]:
+    return [(s["start_s"], s["end_s"]) for s in results["segments"]]
+
+
+def _pattern_spans_found(results: dict[str, Any], moves: int = 1) -> None:
+    spans = _spans(results)
+    assert len(spans) == moves, spans
+    for (start, end), (want_start, want_end) in zip(spans, movement_spans(moves), strict=True):
+        assert start == pytest.approx(want_start, abs=0.15) and end == pytest.approx(want_end, abs=0.2), spans
+
+
+def test_evaluate_a_namespaced_sqlite3_v5_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = write_rosbags(tmp_path / "bag", [_stream(topic="/robot1/camera/image_raw", encoding="mono8", pad=3)],
+                        storage="sqlite3", version=5)
+    status, _, err = _command(capsys, "evaluate", str(bag), "--annotations", str(_csv(tmp_path / "a.csv")),
+                              "--workers", "1", "--json", str(tmp_path / "r.json"))
+    assert (status, err) == (0, [])
+    results = _results(tmp_path / "r.json")
+    _pattern_spans_found(results)
+    assert results["segments"][0]["matched"] and results["partial"] is False
+
+
+def test_evaluate_a_bare_lz4_mcap_with_zero_stamps(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("mcap_ros2", reason="mcap-ros2-support (dev extra) is not installed")
+    stream = _stream(topic="/camera/image_raw/compressed", compressed="rgb8; jpeg compressed bgr8", stamps="zero")
+    file = write_mcap_ros2(tmp_path / "cam.mcap", [stream], "lz4")
+    status, _, err = _command(capsys, "evaluate", str(file), "--workers", "1", "--json", str(tmp_path / "r.json"))
+    assert status == 0
+    assert err == [f"carefulness evaluate: {file}: the header stamps of /camera/image_raw/compressed are zero from "
+                   "frame 1 on, so frames are timed by the bag's log times from there"]
+    _pattern_spans_found(_results(tmp_path / "r.json"))
+
+
+def test_evaluate_several_topics_and_one_line_refusals(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    left = _stream(topic="/left/image_raw", encoding="bgra8")
+    right = _stream(topic="/right/image_raw", encoding="rgb8")
+    several = write_split(tmp_path / "several", [left, right], 2, "mcap")
+    status, _, err = _command(capsys, "evaluate", str(several), "--workers", "1")
+    assert status == 1
+    assert err == [f"carefulness evaluate: {several}: 2 image topics hold messages (/left/image_raw (62 messages), "
+                   "/right/image_raw (62 messages)); choose one with --image-topic"]
+    status, _, err = _command(capsys, "evaluate", str(several), "--image-topic", "/right/image_raw", "--workers", "1",
+                              "--json", str(tmp_path / "r.json"))
+    assert (status, err) == (0, [])
+    _pattern_spans_found(_results(tmp_path / "r.json"))
+
+    empty = write_rosbags(tmp_path / "empty", [Stream(TOPIC, "sensor_msgs/msg/Image")], storage="sqlite3")
+    depth = _stream(encoding="mono8")
+    for _, _, body in depth.messages:
+        body.update(encoding="32FC1", step=body["width"] * 4, data=body["data"].repeat(4))
+    float_depth = write_rosbags(tmp_path / "depth", [depth])
+    status, _, err = _command(capsys, "evaluate", str(empty), str(float_depth), "--workers", "1")
+    assert status == 1
+    assert err == [f"carefulness evaluate: {empty}: no image topic holds messages (image topics: {TOPIC} "
+                   "(0 messages)); record a sensor_msgs/Image or CompressedImage topic",
+                   f"carefulness evaluate: {float_depth}: none of the 62 frames on {TOPIC} could be converted to an "
+                   f"image: unsupported image encoding '32FC1'; publish one of {', '.join(SUPPORTED_ENCODINGS)}"]
+
+
+def test_train_on_foreign_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("mcap_ros2", reason="mcap-ros2-support (dev extra) is not installed")
+    frames = moving_pattern(*SMALL, 25, moves=2)
+    bags = [write_rosbags(tmp_path / "a", [camera_stream(TOPIC, frames, 25, encoding="mono16", stamps="zero")],
+                          storage="sqlite3", version=4),
+            write_mcap_ros2(tmp_path / "b.mcap", [camera_stream(TOPIC, frames, 25, compressed="png",
+                                                                stamp_offset_ns=-4_000_000_000)], "zstd"),
+            write_split(tmp_path / "c", [camera_stream(TOPIC, moving_pattern(*SMALL, 10, moves=2), 10,
+                                                       encoding="bgr8")], 3)]
+    csvs = [_csv(tmp_path / f"{k}.csv", 2, ("C", "NC"), f"s{k}") for k in range(3)]
+    status, out, err = _command(capsys, "train", *map(str, bags), "--annotations", *map(str, csvs), "--out",
+                                str(tmp_path / "model"), "--epochs", "2", "--workers", "1")
+    assert status == 0, err
+    assert "3 bags: 6 annotated transports, 6 matched to a segment, 0 unmatched" in out
+    assert err == [f"carefulness train: {bags[0]}: the header stamps of {TOPIC} are zero from frame 1 on, so frames "
+                   "are timed by the bag's log times from there",
+                   f"carefulness train: {bags[1]}: the header stamps of {TOPIC} are 4.00 s behind the log times "
+                   "(another clock); the header stamps are used"]
+    assert (tmp_path / "model.json").is_file()
+
+    empty = write_rosbags(tmp_path / "empty", [Stream(TOPIC, "sensor_msgs/msg/Image")])
+    status, _, err = _command(capsys, "train", str(bags[0]), str(empty), "--out", str(tmp_path / "m2"), "--workers",
+                              "1")
+    assert status == 1
+    assert err[-2:] == [f"carefulness train: {empty}: no image topic holds messages (image topics: {TOPIC} "
+                        "(0 messages)); record a sensor_msgs/Image or CompressedImage topic",
+                        "carefulness train: 1 of 2 bags could not be read; fix or remove them and run again"]
+
+
+def test_replay_restamps_frames_whose_header_stamps_are_zero(tmp_path: Path) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.ros.replay import BagPlayer
+    from tests.ros.harness import ros
+
+    stream = _stream(topic="/robot1/camera/image_raw", encoding="mono8", stamps="zero")
+    bag = write_rosbags(tmp_path / "bag", [stream], storage="sqlite3")
+    with ros() as h:
+        player = h.add(BagPlayer(bag, context=h.context))
+        assert isinstance(player, BagPlayer)
+        keep_all = QoSProfile(depth=len(stream.messages), reliability=ReliabilityPolicy.BEST_EFFORT)
+        received = h.collect(Image, "/robot1/camera/image_raw", keep_all)
+        assert h.spin_until(lambda: player.publisher_for("/robot1/camera/image_raw").get_subscription_count() >= 1)
+        player.start()
+        assert h.spin_until(lambda: player.finished.is_set() and len(received) == len(stream.messages), 30.0), \
+            (len(received), player.report.summary())
+    assert [stamp_ns(m.header) for m in received] == [log_ns for log_ns, _, _ in stream.messages]
+    assert player.report.notes == ["the header stamps of /robot1/camera/image_raw are zero from frame 1 on, so "
+                                   "frames are timed by the bag's log times from there"]
+
+
+def test_replay_command(tmp_path: Path) -> None:
+    from tests.conftest import cli
+
+    bag = write_rosbags(tmp_path / "bag", [_stream(encoding="mono8", stamps="jump_back")], version=6)
+    done = cli("replay", str(bag), "--rate", "4")
+    assert done.returncode == 0, done.stderr
+    note = (f"the header stamps of {TOPIC} go backwards from frame 26 on, so frames are timed by the bag's log times "
+            "from there")
+    assert done.stdout.splitlines()[-1] == f"{bag}: read 62 of 62 messages on {TOPIC}; {note}"
+    assert done.stderr.count(note) == 1  # logged once, as it happened
+
+    empty = write_rosbags(tmp_path / "empty", [Stream(TOPIC, "sensor_msgs/msg/Image")], storage="sqlite3")
+    done = cli("replay", str(empty))
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines() == [f"carefulness replay: {empty}: {TOPIC} hold no messages; there is "
+                                                "nothing to play"]
+
+
+@pytest.mark.parametrize("case", ["sqlite3-namespaced-zero-stamps", "mcap-lz4-compressed-two-topics"])
+def test_evaluate_through_ros(tmp_path: Path, case: str) -> None:
+    from tests.conftest import cli
+
+    if case.startswith("sqlite3"):
+        topic = "/robot1/camera/image_raw"
+        bag = write_rosbags(tmp_path / "bag", [_stream(topic=topic, encoding="rgba8", pad=1, stamps="zero")],
+                            storage="sqlite3", version=7)
+        extra = []
+        expected_err = [f"carefulness evaluate: {bag}: the header stamps of {topic} are zero from frame 1 on, so "
+                        "frames are timed by the bag's log times from there"]
+    else:
+        pytest.importorskip("mcap_ros2", reason="mcap-ros2-support (dev extra) is not installed")
+        topic = "/camera/image_raw/compressed"
+        raw = _stream(encoding="mono8")
+        bag = write_mcap_ros2(tmp_path / "cam.mcap", [raw, _stream(topic=topic, compressed="mono8; jpeg compressed "
+                                                                   "mono8", stamp_offset_ns=2_500_000_000)], "lz4")
+        extra = ["--image-topic", topic]
+        expected_err = [f"carefulness evaluate: {bag}: the header stamps of {topic} are 2.50 s ahead of the log times "
+                        "(another clock); the header stamps are used"]
+    done = cli("evaluate", "--through-ros", str(bag), *extra, "--annotations", str(_csv(tmp_path / "a.csv")),
+               "--json", str(tmp_path / "r.json"))
+    assert done.returncode == 0, done.stderr
+    assert [line for line in done.stderr.splitlines() if line.startswith("carefulness")] == expected_err
+    results = _results(tmp_path / "r.json")
+    _pattern_spans_found(results)
+    assert results["segments"][0]["matched"]
+
+
+def test_evaluate_through_ros_refuses_in_one_line(tmp_path: Path) -> None:
+    from tests.conftest import cli
+
+    depth = _stream(encoding="mono8")
+    for _, _, body in depth.messages:
+        body.update(encoding="32FC1", step=body["width"] * 4, data=body["data"].repeat(4))
+    float_depth = write_rosbags(tmp_path / "depth", [depth])
+    empty = write_rosbags(tmp_path / "empty", [Stream(TOPIC, "sensor_msgs/msg/Image")], storage="sqlite3")
+    done = cli("evaluate", "--through-ros", str(float_depth), str(empty))
+    assert done.returncode == 1
+    assert [line for line in done.stderr.splitlines() if line.startswith("carefulness")] == [
+        f"carefulness evaluate: {float_depth}: the frames on {TOPIC} cannot be converted to an image: unsupported "
+        f"image encoding '32FC1'; publish one of {', '.join(SUPPORTED_ENCODINGS)}",
+        f"carefulness evaluate: {empty}: no image topic holds messages (image topics: {TOPIC} (0 messages)); record "
+        "a sensor_msgs/Image or CompressedImage topic"]
