@@ -6,9 +6,10 @@ from typing import Any
 
 
 def add_parsers(sub: Any) -> None:
-    from carefulness_ros.cli import bench_cmd, eval_cmd, graph_cmd, train_cmd
+    from carefulness_ros.cli import annotate_cmd, bench_cmd, eval_cmd, graph_cmd, train_cmd
 
     train_cmd.add_parser(sub)
     eval_cmd.add_parsers(sub)
+    annotate_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     graph_cmd.add_parsers(sub)

@@ -62,6 +62,7 @@ def _finite(obj: Any) -> Any:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
+    from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import PipelineConfig
@@ -81,6 +82,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     for a in args.annotations or []:
         if not a.is_file():
             raise UserError(f"--annotations {a}: no such file")
+    report_unlabelled("evaluate", args.annotations, bags)
     import torch
 
     from carefulness_ros.ml.infer import CarefulnessClassifier

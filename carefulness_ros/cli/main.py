@@ -93,8 +93,12 @@ def _dataset(args: argparse.Namespace) -> int:
 
 
 def _import_video(args: argparse.Namespace) -> int:
+    from carefulness_ros.cli.annotate_cmd import say_unlabelled
+    from carefulness_ros.io.annotations import unlabelled_rows
     from carefulness_ros.io.video import import_video
 
+    if args.annotations:
+        say_unlabelled("import-video", args.annotations, unlabelled_rows(args.annotations))
     frames, duration = import_video(args.video, args.out, fps=args.fps, annotations=args.annotations,
                                     compressed=args.compressed, storage=args.storage)
     print(f"wrote {args.out}: {frames} frames, {duration:.2f} s")

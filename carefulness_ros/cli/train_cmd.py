@@ -38,6 +38,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.store import save_model
     from carefulness_ros.ml.train import TrainConfig, collect_samples, split_samples, train
@@ -46,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--epochs must be at least 1")
     torch.set_num_threads(1)
     bags = find_bags(args.inputs)
+    if args.annotations and len(args.annotations) != len(bags):
+        raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
+    report_unlabelled("train", args.annotations, bags)
     from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import PipelineConfig
 

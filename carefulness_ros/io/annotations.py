@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from carefulness_ros.core.annotations import Annotation
@@ -23,8 +23,8 @@ def write_csv(path: Path, annotations: Iterable[Annotation], origin_ns: int) -> 
                              "transport" if a.is_transport else "other", a.label if a.is_transport else ""])
 
 
-def read_csv(path: Path, origin_ns: int) -> list[Annotation]:
-    """Read an annotation CSV; raises AnnotationError naming the file, line and problem."""
+def _records(path: Path) -> Iterator[tuple[int, dict[str, str]]]:
+    """(line number, column -> value) of every non-blank row after the header."""
     try:
         text = path.read_text()
     except OSError as err:
@@ -33,11 +33,38 @@ def read_csv(path: Path, origin_ns: int) -> list[Annotation]:
     if not rows or tuple(c.strip() for c in rows[0][:4]) != HEADER:
         raise AnnotationError(f"{path}: the first line must be the header {','.join(HEADER)}")
     names = [c.strip() for c in rows[0]]
-    out: list[Annotation] = []
     for lineno, row in enumerate(rows[1:], start=2):
-        if not row or not "".join(row).strip():
-            continue
-        record = dict(zip(names, (c.strip() for c in row), strict=False))
+        if row and "".join(row).strip():
+            yield lineno, dict(zip(names, (c.strip() for c in row), strict=False))
+
+
+def unlabelled_rows(path: Path) -> list[int]:
+    """Line numbers of transports whose label is still empty (draft rows); read_csv skips them."""
+    return [lineno for lineno, record in _records(path)
+            if record.get("movement", "") == "transport" and not record.get("label", "")]
+
+
+def rows_outside(path: Path, duration_s: float, tolerance_s: float = 1.0) -> list[tuple[int, float, float]]:
+    """(line, start_s, end_s) of rows not within [0, duration_s] (give or take `tolerance_s`) of a recording."""
+    outside = []
+    for lineno, record in _records(path):
+        try:
+            start, end = float(record["start_s"]), float(record["end_s"])
+        except (KeyError, ValueError):
+            continue  # read_csv names this problem
+        if start < -tolerance_s or end > duration_s + tolerance_s:
+            outside.append((lineno, start, end))
+    return outside
+
+
+def read_csv(path: Path, origin_ns: int) -> list[Annotation]:
+    """Read an annotation CSV; raises AnnotationError naming the file, line and problem.
+
+    A transport with an empty label is a draft row nobody has labelled yet: it is skipped (callers report
+    how many with unlabelled_rows()).
+    """
+    out: list[Annotation] = []
+    for lineno, record in _records(path):
         try:
             start, end = float(record["start_s"]), float(record["end_s"])
         except (KeyError, ValueError) as err:
@@ -47,10 +74,10 @@ def read_csv(path: Path, origin_ns: int) -> list[Annotation]:
             raise AnnotationError(f"{path}:{lineno}: movement {movement!r} must be transport or other")
         if label not in ("C", "NC", ""):
             raise AnnotationError(f"{path}:{lineno}: label {label!r} must be C, NC or empty")
-        if movement == "transport" and not label:
-            raise AnnotationError(f"{path}:{lineno}: a transport needs a label (C or NC)")
         if not end > start:
             raise AnnotationError(f"{path}:{lineno}: end_s {end} is not after start_s {start}")
+        if movement == "transport" and not label:
+            continue
         out.append(Annotation(origin_ns + round(start * 1e9), origin_ns + round(end * 1e9), movement, label,
                               record.get("subject", ""), record.get("scenario", "")))
     return out

@@ -1,0 +1,110 @@
+"""Annotation drafting: rows where the movements are, one contact sheet per row, an index linking them."""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from carefulness_ros.eval.annotate import check_annotations, draft_annotations
+from carefulness_ros.io.errors import AnnotationError
+from carefulness_ros.io.video import import_video
+from tests.conftest import cli, realworld
+from tests.test_realworld import BOTTLE_MOVING
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _overlap(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return max(0.0, min(a[1], b[1]) - max(a[0], b[0]))
+
+
+def _assert_sheets_and_index_match_the_rows(draft_csv: Path) -> list[tuple[float, float]]:
+    """Every row has its sheet, the index links every sheet once, and each sheet names its row and index."""
+    rows = _rows(draft_csv)
+    assert rows and list(rows[0]) == ["start_s", "end_s", "movement", "label"]
+    assert all(r["movement"] == "transport" and r["label"] == "" for r in rows)
+    index = draft_csv.with_suffix(".html")
+    text = index.read_text()
+    links = re.findall(r'href="([^"]+\.png)"', text)
+    assert len(links) == len(rows), (len(links), len(rows))
+    for i, link in enumerate(links):
+        sheet = index.parent / link
+        assert sheet.is_file() and sheet.read_bytes()[:8] == PNG_MAGIC, sheet
+        assert f'id="line-{i + 2}"' in text and f'src="{link}"' in text
+        with Image.open(sheet) as png:
+            assert png.width >= 600 and png.height >= 250
+            assert png.text["Title"] == f"{draft_csv.name} line {i + 2}"
+            assert index.name in png.text["Description"]
+    assert sorted(p.name for p in (draft_csv.parent / f"{draft_csv.stem}_sheets").iterdir()) == sorted(
+        Path(link).name for link in links)
+    return [(float(r["start_s"]), float(r["end_s"])) for r in rows]
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A two-trial synthetic session written by the CLI, and the renderer's ground-truth CSV beside it."""
+    bag = tmp_path_factory.mktemp("synth") / "session"
+    result = cli("synth", str(bag), "--trials", "2")
+    assert result.returncode == 0, result.stderr
+    return bag, bag.with_suffix(".csv")
+
+
+def test_a_synthetic_session_gives_one_row_per_movement_where_the_movements_are(synthetic: tuple[Path, Path],
+                                                                                tmp_path: Path) -> None:
+    bag, truth_csv = synthetic
+    draft = draft_annotations(bag, tmp_path / "draft.csv", progress=False)
+    spans = _assert_sheets_and_index_match_the_rows(draft.csv)
+    truth = [((float(r["start_s"]), float(r["end_s"])), r["movement"]) for r in _rows(truth_csv)]
+    assert len(truth) == 6 and sum(kind == "transport" for _, kind in truth) == 2
+    for span in spans:  # every row lies on a rendered movement ...
+        best = max(truth, key=lambda t: _overlap(span, t[0]))
+        assert _overlap(span, best[0]) >= 0.5 * (span[1] - span[0]), (span, truth)
+    for movement, kind in truth:  # ... and every transport has its row, covering most of it
+        if kind == "transport":
+            assert any(_overlap(span, movement) >= 0.6 * (movement[1] - movement[0]) for span in spans), movement
+    assert len(spans) >= 4  # of the 6 movements; the last one ends with the bag
+
+
+def test_a_second_draft_replaces_the_sheets_of_the_first(synthetic: tuple[Path, Path], tmp_path: Path) -> None:
+    bag, _ = synthetic
+    folder = tmp_path / "draft_sheets"
+    folder.mkdir()
+    (folder / "movement_099.png").write_bytes(PNG_MAGIC)  # left by a draft with more movements
+    (folder / "notes.txt").write_text("mine")
+    draft = draft_annotations(bag, tmp_path / "draft.csv", frames_per_sheet=3, progress=False)
+    assert not (folder / "movement_099.png").exists() and (folder / "notes.txt").read_text() == "mine"
+    assert sorted(folder.glob("movement_*.png")) == draft.sheets
+
+
+def test_the_real_bottle_clip_gives_rows_on_the_arm_movements(tmp_path: Path) -> None:
+    bag = tmp_path / "bottle"
+    import_video(realworld("bottle-detection.mp4"), bag, progress=False)
+    draft = draft_annotations(bag, tmp_path / "bottle.csv", progress=False)
+    spans = _assert_sheets_and_index_match_the_rows(draft.csv)
+    # read off the clip frame by frame (tests/test_realworld.py): every arm movement has a row on it
+    found = [m for m in BOTTLE_MOVING if any(_overlap(s, m) >= 0.5 * (m[1] - m[0]) for s in spans)]
+    assert len(found) >= 6, (spans, BOTTLE_MOVING)
+    on_motion = [s for s in spans if any(_overlap(s, m) > 0 for m in BOTTLE_MOVING)]
+    assert len(on_motion) >= len(spans) - 1, spans  # at most one row on a still stretch (camera noise)
+
+
+def test_a_completed_csv_is_checked_against_its_bag(synthetic: tuple[Path, Path], tmp_path: Path) -> None:
+    bag, _ = synthetic
+    good = tmp_path / "good.csv"
+    good.write_text("start_s,end_s,movement,label\n1.5,2.7,other,\n3.2,6.4,transport,NC\n9.2,11.0,transport,\n")
+    assert check_annotations(good, bag) == [4]
+    wrong = tmp_path / "wrong.csv"
+    wrong.write_text("start_s,end_s,movement,label\n3.2,6.4,transport,C\n300.0,303.5,transport,NC\n"
+                     "400,401,other,\n")
+    with pytest.raises(AnnotationError, match=r"wrong\.csv:3: the row 300\.00-303\.50 s lies outside the bag .*"
+                       r"\(and 1 more rows\)"):
+        check_annotations(wrong, bag)
