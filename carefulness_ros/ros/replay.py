@@ -68,11 +68,11 @@ class BagPlayer(Node):
                 unknown.append(f"{c.topic} ({c.msgtype})")
                 continue
             self._bag_publishers[c.topic] = self.create_publisher(cls, remap.get(c.topic, c.topic), qos_for(c.msgtype))
-        if unknown:
-            self.get_logger().warning(f"not playing topics of unknown types: {', '.join(unknown)}")
         self._connections = [c for c in self._connections if c.topic in self._bag_publishers]
         if not self._connections:
             raise BagError(f"{path}: no topic to play has a message type installed here ({', '.join(unknown)})")
+        if unknown:
+            self.get_logger().warning(f"not playing topics of unknown types: {', '.join(unknown)}")
         self._clock_pub = self.create_publisher(Clock, "/clock", 10) if clock else None
         self._on_published = on_published
         self.report = ReadReport(path, topic=", ".join(sorted(self._bag_publishers)))
