@@ -445,7 +445,8 @@ class SqliteScan:
         self.losses: list[Loss] = []
         self.notes: list[str] = []
         self.expected_rows = expected_rows
-        self.con = sqlite3.connect(f"file:{path}?mode=ro&immutable=1", uri=True)
+        # read-only and used by one reader at a time, but possibly from a player's thread
+        self.con = sqlite3.connect(f"file:{path}?mode=ro&immutable=1", uri=True, check_same_thread=False)
         # a cut file is shorter than its header says, which sqlite refuses unless told to read what is there
         self.con.execute("PRAGMA writable_schema=ON")
 
@@ -513,7 +514,9 @@ class SqliteScan:
     def data(self, rowid: int) -> bytes | None:
         try:
             row = self.con.execute("SELECT data FROM messages WHERE id = ?", (rowid,)).fetchone()
-        except sqlite3.Error:
+        except sqlite3.ProgrammingError:
+            raise  # misuse, not damage: to be seen
+        except sqlite3.DatabaseError:  # a damaged page
             return None
         return None if row is None else bytes(row[0])
 
@@ -724,6 +727,8 @@ class RecoveringReader:
             raw = self._raw(i, entry)
             if raw is None:  # a sqlite row whose data became unreadable since the scan
                 self.damage.recovered -= 1
+                self.damage.losses.append(Loss(self._scans[i].name, entry.position, entry.position,
+                                               f"row {entry.offset} unreadable", log_time, log_time))
                 continue
             yield conn, log_time, raw
 

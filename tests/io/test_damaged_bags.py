@@ -1,9 +1,11 @@
-"""Damaged bags in both storage formats: one line naming the file and the damage, non-zero exit, no traceback."""
+"""Damaged bags in both storage formats, through the CLI: what is intact is read, one line names the file, what
+was lost and the damage, results are marked partial, the exit is non-zero, never a traceback."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -37,6 +39,10 @@ def damaged(pristine: tuple[str, Path], tmp_path: Path, how: str) -> Path:
         with data.open("r+b") as fh:
             fh.seek(size // 2)
             fh.write(os.urandom(4096))
+    elif how == "overwritten_early":  # as in issue 16: 16 kB, 800 kB into the file
+        with data.open("r+b") as fh:
+            fh.seek(800_000)
+            fh.write(os.urandom(16 * 1024))
     elif how == "no_metadata":
         (bag / "metadata.yaml").unlink()
     return bag
@@ -50,14 +56,31 @@ def assert_one_line_failure(result, bag: Path, words: str) -> None:
     assert words in lines[0], lines[0]
 
 
-@pytest.mark.parametrize(("how", "words"), [("truncated", "is truncated"),
-                                            ("no_metadata", "metadata.yaml is missing")])
-def test_unreadable_bags_are_named_with_the_damage(pristine, tmp_path: Path, random_model: Path, how: str,
-                                                   words: str) -> None:
+def frames_read(line: str) -> tuple[int, int]:
+    """(read, expected) from the line 'BAG: read R of E messages on TOPIC...'."""
+    match = re.search(r": read (\d+) of (\d+) messages on ", line)
+    assert match, line
+    return int(match[1]), int(match[2])
+
+
+@pytest.mark.parametrize(("how", "words", "fraction"), [
+    ("truncated", "is truncated", 0.45),
+    ("overwritten_early", "does not match the SHA-256", 0.95),
+    ("no_metadata", "metadata.yaml is missing", 1.0)])
+def test_damaged_bags_are_read_and_the_loss_is_one_line(pristine, tmp_path: Path, random_model: Path, how: str,
+                                                        words: str, fraction: float) -> None:
     bag = damaged(pristine, tmp_path, how)
     result = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(tmp_path / "r.json"))
     assert_one_line_failure(result, bag, words)
-    assert json.loads((tmp_path / "r.json").read_text())["partial"] is True
+    (line,) = [line for line in result.stderr.splitlines() if bag.name in line]
+    assert "partly read" in line and "damaged bag: recovered" in line, line
+    read, expected = frames_read(line)
+    assert read >= fraction * expected, line
+    if how == "truncated":
+        assert " lost (in " in line, line
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["partial"] is True and report["bags"][0]["partial"] is True
+    assert report["bags"][0]["error"] is None  # read, not refused
 
 
 def test_overwritten_bytes_are_detected(pristine, tmp_path: Path, random_model: Path) -> None:
@@ -80,15 +103,19 @@ def test_results_of_good_bags_are_still_written_next_to_a_damaged_one(pristine, 
     report = json.loads(out.read_text())
     assert report["partial"] is True
     assert report["transports"]["total"] == 2
-    assert [b["error"] is None for b in report["bags"]] == [True, False]
+    assert [b["error"] is None for b in report["bags"]] == [True, True]
+    assert [b["partial"] for b in report["bags"]] == [False, True]
 
 
-def test_train_and_replay_refuse_damaged_bags(pristine, tmp_path: Path) -> None:
+def test_train_and_replay_use_what_a_damaged_bag_holds(pristine, tmp_path: Path) -> None:
     bag = damaged(pristine, tmp_path, "truncated")
     result = cli("train", str(bag), "--out", str(tmp_path / "m"), "--epochs", "1")
-    assert_one_line_failure(result, bag, "is truncated")
+    assert "Traceback" not in result.stderr + result.stdout
+    assert "partly read" in result.stderr and "damaged bag: recovered" in result.stderr, result.stderr
     result = cli("replay", str(bag), timeout=60)
-    assert_one_line_failure(result, bag, "is truncated")
+    assert "Traceback" not in result.stderr + result.stdout
+    read, expected = frames_read(result.stdout.splitlines()[-1])
+    assert 0.45 * expected <= read < expected
 
 
 def _strip_checksum(bag: Path) -> None:
@@ -99,11 +126,15 @@ def _strip_checksum(bag: Path) -> None:
     (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
 
 
-def test_a_foreign_truncated_bag_cannot_be_opened(pristine, tmp_path: Path, random_model: Path) -> None:
+def test_a_foreign_truncated_bag_is_recovered(pristine, tmp_path: Path, random_model: Path) -> None:
     bag = damaged(pristine, tmp_path, "truncated")
-    _strip_checksum(bag)  # as written by another tool
+    _strip_checksum(bag)  # as written by another tool: rosbags cannot open it, the recovering reader can
     result = cli("evaluate", str(bag), "--model", str(random_model))
-    assert_one_line_failure(result, bag, "cannot be opened as a bag")
+    assert_one_line_failure(result, bag, "rosbags cannot open it")
+    (line,) = [line for line in result.stderr.splitlines() if bag.name in line]
+    assert "cut off at" in line, line
+    read, expected = frames_read(line)
+    assert read >= 0.45 * expected, line
 
 
 def test_a_foreign_bag_with_overwritten_bytes(pristine, tmp_path: Path, random_model: Path) -> None:
@@ -134,7 +165,7 @@ def test_bag_without_an_image_topic_and_empty_topic(tmp_path: Path, random_model
     with Writer(bag, version=9) as writer:
         writer.add_connection("camera/image_raw", "sensor_msgs/msg/Image", typestore=typestore())  # no messages
     result = cli("evaluate", str(bag), "--model", str(random_model))
-    assert_one_line_failure(result, bag, "has no readable frames")
+    assert_one_line_failure(result, bag, "no image topic holds messages")
 
 
 def test_unknown_message_types_are_reported(tmp_path: Path) -> None:
