@@ -6,10 +6,11 @@ from typing import Any
 
 
 def add_parsers(sub: Any) -> None:
-    from carefulness_ros.cli import annotate_cmd, bench_cmd, eval_cmd, graph_cmd, train_cmd
+    from carefulness_ros.cli import annotate_cmd, baginfo_cmd, bench_cmd, eval_cmd, graph_cmd, train_cmd
 
     train_cmd.add_parser(sub)
     eval_cmd.add_parsers(sub)
     annotate_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     graph_cmd.add_parsers(sub)
+    baginfo_cmd.add_parser(sub)

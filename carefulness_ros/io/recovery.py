@@ -231,7 +231,8 @@ class McapScan:
         self.statistics: dict[int, int] = {}
         self.time_range: tuple[int, int] | None = None  # from the summary's Statistics
         self.library = ""
-        self.compressions: Counter[str] = Counter()
+        self.compressions: Counter[str] = Counter()  # of the chunks read
+        self.index_compressions: Counter[str] = Counter()  # of the chunks the summary lists
         self.complete = False  # the file ends with a footer and magic
         self._fh = path.open("rb")
         self.size = path.stat().st_size
@@ -241,6 +242,15 @@ class McapScan:
         if isinstance(self.buf, mmap.mmap):
             self.buf.close()
         self._fh.close()
+
+    def summary_compressions(self) -> Counter[str]:
+        """Chunk compressions named by the summary's chunk indexes (empty without a readable summary)."""
+        size = self.size
+        if size >= 2 * len(MAGIC) + 29 and self.buf[size - 8:size] == MAGIC and self.buf[size - 37] == OP_FOOTER:
+            summary_start = _U64.unpack_from(self.buf, size - 28)[0]
+            if len(MAGIC) < summary_start < size - 37:
+                self._summary(summary_start, size - 37)
+        return self.index_compressions
 
     def scan(self) -> McapScan:
         buf, size = self.buf, self.size
@@ -275,6 +285,9 @@ class McapScan:
                 return  # a damaged summary is only a convenience lost
             if op in (OP_SCHEMA, OP_CHANNEL):
                 self._definition(op, self.buf, body)
+            elif op == 0x08:  # chunk index
+                name = _string(self.buf, _string_end(self.buf, body + 32, after) + 8)
+                self.index_compressions[name or "none"] += 1
             elif op == OP_STATISTICS:
                 lo, hi = struct.unpack_from("<QQ", self.buf, body + 26)
                 self.time_range = (lo, hi)

@@ -190,3 +190,32 @@ def test_unknown_message_types_are_reported(tmp_path: Path) -> None:
     result = cli("replay", str(bag), timeout=60)
     assert result.returncode != 0 and "Traceback" not in result.stderr
     assert "lab_msgs/msg/Secret" in result.stderr + result.stdout
+
+
+def _metadata_counts(bag: Path) -> dict[str, int]:
+    import yaml
+
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+
+
+def test_bag_info_of_an_intact_and_a_damaged_bag(pristine, tmp_path: Path) -> None:
+    storage, good = pristine
+    counts = _metadata_counts(good)  # as rosbags' writer recorded them
+    result = cli("bag-info", str(good), "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert info["storage"] == storage and info["damage"] == ""
+    assert {t["topic"]: t["messages"] for t in info["topics"]} == counts
+    assert "matches" in info["checksum"]
+    camera = next(t for t in info["topics"] if t["msgtype"] == "sensor_msgs/msg/Image")
+    assert camera["rate_hz"] == pytest.approx((camera["messages"] - 1) / info["duration_s"], rel=0.01)
+
+    bad = damaged(pristine, tmp_path, "truncated")
+    result = cli("bag-info", str(bad))
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    damage_line = next(line for line in result.stdout.splitlines() if line.startswith("damage:"))
+    assert "recovered" in damage_line and " lost (in " in damage_line, damage_line
+    camera_line = next(line for line in result.stdout.splitlines() if camera["topic"] in line)
+    read, expected = map(int, re.search(r"(\d+) of (\d+) msgs", camera_line).groups())  # type: ignore[union-attr]
+    assert expected == counts[camera["topic"]] and 0.45 * expected <= read < expected
