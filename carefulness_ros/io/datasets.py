@@ -1,7 +1,14 @@
-"""The paper-like datasets as directories of session bags, rendered in parallel."""
+"""The paper-like and variation datasets as directories of session bags, rendered in parallel.
+
+Each bag of a variation dataset (vtune: training subjects, for choosing defaults; variation and still: held
+out; the knob values are listed in core/synth/variation.py) has `<bag>.variation.json` beside it: the
+knobs it was drawn with.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -22,6 +29,14 @@ def _write_one(job: tuple[SessionSpec, Path, WriteOptions]) -> Path:
     return path
 
 
+def write_variation_json(spec: SessionSpec, path: Path) -> None:
+    """The knobs a session was drawn with, beside its bag, as `<bag>.variation.json`."""
+    record = {"scenario": spec.scenario, "subject": spec.subject.subject_id, "seed": spec.seed,
+              "trials": spec.trials, "duration_s": spec.duration_s, "changed": sorted(spec.variation.changed()),
+              "variation": dataclasses.asdict(spec.variation)}
+    path.with_name(path.name + ".variation.json").write_text(json.dumps(record, indent=1) + "\n")
+
+
 def write_dataset(name: str, out: Path, seed: int = 0, fps: float = 30.0, compressed: bool = False,
                   storage: str = "mcap", workers: int = 2) -> list[Path]:
     """Write every session of dataset `name` as its own bag under `out`; existing bags are kept."""
@@ -31,6 +46,8 @@ def write_dataset(name: str, out: Path, seed: int = 0, fps: float = 30.0, compre
     for i, spec in enumerate(dataset_sessions(name, seed)):
         path = out / session_name(spec, i)
         bags.append(path)
+        if not spec.variation.is_default:
+            write_variation_json(spec, path)
         if not (path / "metadata.yaml").exists():
             if path.exists():  # an interrupted earlier run
                 import shutil

@@ -15,6 +15,7 @@ draw exactly the frames drawn without one.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -71,8 +72,13 @@ class Camera:
         # world -> camera; a negative pitch looks down
         return _rotation(math.radians(self.pitch_deg), math.radians(self.yaw_deg), math.radians(self.roll_deg))
 
+    @functools.cached_property
+    def _world_to_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.position), self.rotation().T
+
     def to_camera(self, points: np.ndarray) -> np.ndarray:
-        return (np.atleast_2d(points) - np.asarray(self.position)) @ self.rotation().T
+        position, rotation_t = self._world_to_camera
+        return (np.atleast_2d(points) - position) @ rotation_t
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixels (N, 2) and depths (N,) of world points (N, 3)."""
@@ -225,6 +231,19 @@ def elbow_position(shoulder: np.ndarray, hand: np.ndarray, upper: float, fore: f
     return elbow if swing is None else elbow + swing
 
 
+@dataclass(frozen=True)
+class _Layer:
+    depth: float  # of the object's reference point, along the camera axis
+    box: tuple[int, int, int, int]  # y0, y1, x0, x1 of the pixels it covers
+    color: np.ndarray  # (h, w, 3) float32, weighted by coverage
+    alpha: np.ndarray  # (h, w, 1) float32 coverage
+
+    def paint(self, img: np.ndarray) -> None:
+        y0, y1, x0, x1 = self.box
+        roi = img[y0:y1, x0:x1]
+        roi[:] = np.clip(roi * (1.0 - self.alpha) + self.color + 0.5, 0, 255).astype(np.uint8)
+
+
 class Renderer:
     """Draws frames of one session: static background once, the person and glass per frame.
 
@@ -262,6 +281,31 @@ class Renderer:
         self._background = self._draw_background(rng)
         self._fixed = [b for b in layout.boxes if not b.occluder]
         self._occluders = [b for b in layout.boxes if b.occluder]
+        self._near = [self._layer(reference, boxes) for reference, boxes in (room.near if room is not None else [])]
+        self._static = self._background.copy()  # the background with the furniture that is never in front
+        for box in self._fixed:
+            self._box(self._static, box)
+        if self._far is not None:  # a passer-by is hidden by that furniture too
+            mask = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
+            for box in self._fixed:
+                self._box(mask, dataclasses.replace(box, color=(255, 255, 255)))
+            self._far &= mask[..., :1] < 128
+
+    def _layer(self, reference: np.ndarray, shapes: list[Box]) -> _Layer:
+        """A static near object drawn once, pasted into every frame in front of or behind the hand."""
+        color = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
+        mask = np.zeros((HEIGHT, WIDTH), np.uint8)
+        for shape in shapes:
+            self._shape(color, shape)
+            self._shape(mask, shape, 255)
+        ys, xs = np.nonzero(mask)
+        if not len(ys):
+            return _Layer(float("inf"), (0, 0, 0, 0), np.zeros((0, 0, 3), np.float32), np.zeros((0, 0, 1), np.float32))
+        y0, y1, x0, x1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
+        alpha = mask[y0:y1, x0:x1, None].astype(np.float32) / 255
+        # the colour layer was drawn over black, so its antialiased edges are already weighted by coverage
+        return _Layer(float(self.camera.to_camera(reference[None])[0, 2]), (y0, y1, x0, x1),
+                      color[y0:y1, x0:x1].astype(np.float32), alpha)
 
     def _px(self, uv: np.ndarray) -> np.ndarray:
         return _fixed(uv, self._shift)
@@ -377,23 +421,30 @@ class Renderer:
         figure = walker.figure(t_s) if walker is not None else None
         if walker is None or figure is None or self._far is None:
             return
-        layer = img.copy()
         wall = np.asarray(self.wall_color, float)
+        limbs = []
         for a, b, width_m, color in figure:
             shade = tuple(int(c) for c in wall + walker.contrast * (np.asarray(color, float) - wall))
             uv, z = self.camera.project(np.stack([a, b]))
-            w = max(1, round(self.camera.focal_px * width_m / float(z.mean())))
-            p = self._px(uv)
+            limbs.append((uv, max(1, round(self.camera.focal_px * width_m / float(z.mean()))), shade))
+        corners = np.concatenate([uv for uv, _w, _c in limbs])
+        reach = max(w for _uv, w, _c in limbs)  # the figure's bounding box, where the layer is drawn
+        x0, y0 = (max(0, int(v) - reach) for v in corners.min(axis=0))
+        x1, y1 = (int(v) + reach + 2 for v in corners.max(axis=0))
+        x1, y1 = min(x1, WIDTH), min(y1, HEIGHT)
+        if x0 >= x1 or y0 >= y1:
+            return
+        layer = img[y0:y1, x0:x1].copy()
+        for uv, w, shade in limbs:
+            p = self._px(uv - np.array([x0, y0]))
             cv2.line(layer, (int(p[0, 0]), int(p[0, 1])), (int(p[1, 0]), int(p[1, 1])), shade, w, self._line,
                      self._shift)
-        np.copyto(img, layer, where=self._far)
+        np.copyto(img[y0:y1, x0:x1], layer, where=self._far[y0:y1, x0:x1])
 
     def draw(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:
         """One BGR frame of the scene before the camera's gain, lighting, noise."""
-        img = self._background.copy()
+        img = self._static.copy()
         self._walker(img, t_s)
-        for box in self._fixed:
-            self._box(img, box)
         shift = pose.torso_shift
         # torso, head, the resting other arm
         hw = abs(float(pose.shoulder[0] - (shift[0]))) or 0.19
@@ -418,12 +469,11 @@ class Renderer:
             else:
                 self._box(img, box)
         near_in_front = []
-        for reference, boxes in self._room.near if self._room is not None else []:
-            if float(self.camera.to_camera(reference[None])[0, 2]) < hand_depth:
-                near_in_front.append(boxes)
+        for layer in self._near:
+            if layer.depth < hand_depth:
+                near_in_front.append(layer)
             else:
-                for b in boxes:
-                    self._shape(img, b)
+                layer.paint(img)
         if not pose.glass_in_hand:
             self._glass(img, pose.glass, pose.glass_full)
         self._limb(img, pose.shoulder, pose.elbow, 0.09, self.sleeve)
@@ -433,9 +483,8 @@ class Renderer:
         self._blob(img, pose.hand, 0.045, self.skin)
         for box in in_front:
             self._box(img, box)
-        for boxes in near_in_front:
-            for b in boxes:
-                self._shape(img, b)
+        for layer in near_in_front:
+            layer.paint(img)
         return img
 
     def render(self, pose: Pose, side: int, t_s: float = 0.0) -> np.ndarray:

@@ -231,8 +231,8 @@ class SessionRenderer:
                                   variation=v, room=build_room(v, plan.camera, plan.duration_s, plan.seed),
                                   lighting=lighting(v, plan.seed), seed=plan.seed)
         self._jpeg_quality = jpeg_quality or v.jpeg_quality
-        # motion blur: sub-frames every 2.5 ms or less across the exposure
-        self._exposure_offsets = (np.linspace(-0.5, 0.5, 1 + math.ceil(v.exposure_ms / 2.5)) * v.exposure_ms * 1e-3
+        # motion blur: sub-frames every 3.5 ms or less across the exposure (0.7 px apart at 200 px/s)
+        self._exposure_offsets = (np.linspace(-0.5, 0.5, 1 + math.ceil(v.exposure_ms / 3.5)) * v.exposure_ms * 1e-3
                                   if v.exposure_ms > 0 else None)
         self._tremor_phase = rng.uniform(0, 2 * math.pi, 3)
         self._tremor_hz = rng.uniform(8.0, 12.0, 3)

@@ -32,36 +32,39 @@ The variation datasets (`dataset_sessions` in core/synth/session.py, `carefulnes
 - `still` — held out: 8 new subjects at rest for 75 s each (10 minutes in all, no movement at all), with noise,
   JPEG, flicker and drift, for counting false segments per 10 minutes of rest.
 
-Knob values drawn per session (uniform in [lo, hi]; "x | y": one of them, equally likely):
+Knob values drawn per session (uniform in [lo, hi]; "x | y": one of them, equally likely). Except for the
+clutter level (in another style), the drawing mode, the occluder count (the robot's hand only in variation)
+and the passer-by's depth, the ranges of vtune and variation do not overlap: a default chosen on vtune has
+not seen the held-out values.
 
 ======================  ======================  ============================  ==========================
 knob                    vtune                   variation                     still
 ======================  ======================  ============================  ==========================
 clutter_style           a                       b                             a | b
 clutter                 0.3-1.0                 0.5-1.0                       0.4-1.0
-room_depth_m            3.0-4.0                 2.6-3.4                       2.6-4.0
+room_depth_m            3.45-4.0                2.6-3.4                       2.6-4.0
 subpixel                True | False            True | False                  True | False
-noise_sigma             1-4                     3-6                           2-6
-jpeg_quality            60-95                   30-60                         30-80
+noise_sigma             1-3.5                   3.5-6                         2-6
+jpeg_quality            61-95                   30-60                         30-80
 flicker_hz              100                     120                           100 | 120
-flicker_amplitude       0-0.04                  0.04-0.10                     0.02-0.10
-exposure_jitter         0-0.015                 0.01-0.03                     0.005-0.03
-white_balance_jitter    0-0.02                  0.02-0.04                     0.01-0.04
-drift_amplitude         0-0.10                  0.10-0.25                     0.05-0.25
-drift_period_s          30-90                   10-30                         10-60
-exposure_ms             0-10                    10-20                         0-20
+flicker_amplitude       0-0.038                 0.04-0.10                     0.02-0.10
+exposure_jitter         0-0.0095                0.01-0.03                     0.005-0.03
+white_balance_jitter    0-0.019                 0.02-0.04                     0.01-0.04
+drift_amplitude         0-0.095                 0.10-0.25                     0.05-0.25
+drift_period_s          31-90                   10-30                         10-60
+exposure_ms             0-9.5                   10-20                         0-20
 elbow_counter           0-0.7                   0.8-1.5                       0 (nobody moves)
-shoulder_counter        0-0.2                   0.2-0.5                       0
+shoulder_counter        0-0.19                  0.2-0.5                       0
 occluders               0-2 (bottle, monitor)   1-3 (+ the robot's hand)      0-3
 workspace_distance_m    0.70-0.95               0.55-0.65 | 1.05-1.25         0.55-1.25
-distractor_speed_mps    0.3-0.6                 0.6-1.0                       0 (nobody moves)
+distractor_speed_mps    0.3-0.55                0.6-1.0                       0 (nobody moves)
 distractor_depth_m      room depth - (0.4-0.8)  room depth - (0.4-0.8)        -
-distractor_contrast     0.08-0.15               0.15-0.30                     -
+distractor_contrast     0.08-0.145              0.15-0.30                     -
 ======================  ======================  ============================  ==========================
 
-Where the hand is (depth from the camera, median of a session and its 1-99% range): 0.9 m (0.52-1.0) as
-drawn by default; in vtune 0.75-1.0 m (0.37-1.05); in variation 0.6-0.7 m (0.24-0.75) near, 1.1-1.3 m
-(0.74-1.39) far.
+Where the hand is (depth from the camera, the median over sessions and the 1-99% range of its samples,
+measured on 6 sessions per setting): 0.9 m (0.52-1.0) as drawn by default; in vtune 0.75-1.0 m
+(0.39-1.09); in variation 0.6-0.7 m (0.24-0.79) near and 1.1-1.3 m (0.74-1.39) far.
 """
 
 from __future__ import annotations
@@ -180,18 +183,18 @@ _GAP = Uniform(0.4, 0.8)
 
 VARIATION_SETS: dict[str, dict[str, Any]] = {
     "vtune": {
-        "room_depth_m": Uniform(3.0, 4.0), "clutter_style": "a", "clutter": Uniform(0.3, 1.0),
-        "subpixel": OneOf((True, False)), "noise_sigma": Uniform(1.0, 4.0), "jpeg_quality": Integers(60, 95),
-        "flicker_hz": 100.0, "flicker_amplitude": Uniform(0.0, 0.04), "exposure_jitter": Uniform(0.0, 0.015),
-        "white_balance_jitter": Uniform(0.0, 0.02), "drift_amplitude": Uniform(0.0, 0.10),
-        "drift_period_s": Uniform(30.0, 90.0), "exposure_ms": Uniform(0.0, 10.0),
-        "elbow_counter": Uniform(0.0, 0.7), "shoulder_counter": Uniform(0.0, 0.2), "occluders": Integers(0, 2),
-        "workspace_distance_m": Uniform(0.70, 0.95), "distractor_speed_mps": Uniform(0.3, 0.6),
-        "distractor_gap_m": _GAP, "distractor_contrast": Uniform(0.08, 0.15),
+        "room_depth_m": Uniform(3.45, 4.0), "clutter_style": "a", "clutter": Uniform(0.3, 1.0),
+        "subpixel": OneOf((True, False)), "noise_sigma": Uniform(1.0, 3.5), "jpeg_quality": Integers(61, 95),
+        "flicker_hz": 100.0, "flicker_amplitude": Uniform(0.0, 0.038), "exposure_jitter": Uniform(0.0, 0.0095),
+        "white_balance_jitter": Uniform(0.0, 0.019), "drift_amplitude": Uniform(0.0, 0.095),
+        "drift_period_s": Uniform(31.0, 90.0), "exposure_ms": Uniform(0.0, 9.5),
+        "elbow_counter": Uniform(0.0, 0.7), "shoulder_counter": Uniform(0.0, 0.19), "occluders": Integers(0, 2),
+        "workspace_distance_m": Uniform(0.70, 0.95), "distractor_speed_mps": Uniform(0.3, 0.55),
+        "distractor_gap_m": _GAP, "distractor_contrast": Uniform(0.08, 0.145),
     },
     "variation": {
         "room_depth_m": Uniform(2.6, 3.4), "clutter_style": "b", "clutter": Uniform(0.5, 1.0),
-        "subpixel": OneOf((True, False)), "noise_sigma": Uniform(3.0, 6.0), "jpeg_quality": Integers(30, 60),
+        "subpixel": OneOf((True, False)), "noise_sigma": Uniform(3.5, 6.0), "jpeg_quality": Integers(30, 60),
         "flicker_hz": 120.0, "flicker_amplitude": Uniform(0.04, 0.10), "exposure_jitter": Uniform(0.01, 0.03),
         "white_balance_jitter": Uniform(0.02, 0.04), "drift_amplitude": Uniform(0.10, 0.25),
         "drift_period_s": Uniform(10.0, 30.0), "exposure_ms": Uniform(10.0, 20.0),
