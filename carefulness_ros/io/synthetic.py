@@ -31,7 +31,8 @@ class WriteOptions:
 def write_sessions(specs: Sequence[SessionSpec], out: Path, options: WriteOptions = WriteOptions(),
                    progress: bool = True) -> list[Annotation]:
     """Render `specs` into the bag `out` and the CSV `out`.csv beside it; returns the annotations."""
-    plans = [plan_session(s.scenario, s.subject, s.seed, trials=s.trials) for s in specs]
+    plans = [plan_session(s.scenario, s.subject, s.seed, trials=s.trials, variation=s.variation,
+                          duration_s=s.duration_s) for s in specs]
     total = sum(int(p.duration_s * options.fps) for p in plans)
     annotations: list[Annotation] = []
     t0 = EPOCH_NS
