@@ -17,9 +17,9 @@ def add_parser(sub: Any) -> None:
         "annotate", help="draft an annotation CSV from a bag's detected movements, with a contact sheet each",
         description="Runs the feature stages (the live nodes' code) over the bag and writes one row per detected "
         "movement (start_s,end_s,movement,label; movement 'transport', label empty; seconds from the first camera "
-        "frame), a PNG contact sheet per movement (frames across it, V(t) beneath) in OUT_sheets/ and an index "
-        "OUT.html linking them. Label the rows by looking, then give the CSV to evaluate or train with "
-        "--annotations.")
+        "frame), a PNG contact sheet per movement (frames across it, V(t) beneath) in NAME_sheets/ and an index "
+        "NAME.html linking them, beside NAME.csv. Label the rows by looking, then give the CSV to evaluate or "
+        "train with --annotations; rows left unlabelled are skipped.")
     p.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or file) to draft annotations for")
     p.add_argument("--out", type=Path, required=True, metavar="CSV", help="draft CSV to write, e.g. draft.csv")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")

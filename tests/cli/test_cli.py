@@ -8,8 +8,8 @@ import pytest
 
 from tests.conftest import cli
 
-COMMANDS = ["synth", "dataset", "import-video", "train", "evaluate", "replay", "record", "run", "demo", "echo",
-            "bench"]
+COMMANDS = ["synth", "dataset", "import-video", "train", "evaluate", "annotate", "replay", "record", "run", "demo",
+            "echo", "bench"]
 
 
 def test_every_command_has_help() -> None:

@@ -108,3 +108,21 @@ def test_a_completed_csv_is_checked_against_its_bag(synthetic: tuple[Path, Path]
     with pytest.raises(AnnotationError, match=r"wrong\.csv:3: the row 300\.00-303\.50 s lies outside the bag .*"
                        r"\(and 1 more rows\)"):
         check_annotations(wrong, bag)
+
+
+def test_a_still_video_gives_a_header_only_draft_and_says_so(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    video = tmp_path / "still.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (320, 240))
+    rng = np.random.default_rng(3)
+    scene = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)  # texture, no movement
+    for _ in range(90):
+        writer.write(scene)
+    writer.release()
+    import_video(video, tmp_path / "bag", progress=False)
+    draft = draft_annotations(tmp_path / "bag", tmp_path / "still.csv", progress=False)
+    assert draft.csv.read_text().splitlines() == ["start_s,end_s,movement,label"]
+    assert draft.sheets == [] and list((tmp_path / "still_sheets").iterdir()) == []
+    assert "no movement was detected" in draft.index.read_text()
