@@ -1,4 +1,4 @@
-"""`carefulness train`: sequences from bags with the live stage code, then the paper's training."""
+"""`carefulness train` and `carefulness learning-curve`: sequences from bags with the live stage code, then training."""
 
 from __future__ import annotations
 
@@ -7,9 +7,48 @@ import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from carefulness_ros.io.extract import extract_many, find_bags
+
+if TYPE_CHECKING:
+    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.ml.store import LoadedModel
+    from carefulness_ros.ml.train import MatchStats, Sample
+
+OTHERS_AS_NC = True  # measured: see the report of issue 15 (reaching/returning labelled NC, transports kept)
+
+
+def _add_data_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")
+    p.add_argument("--annotations", nargs="+", type=Path, metavar="CSV", default=None,
+                   help="one start_s,end_s,movement,label CSV per bag (default: the bag's annotation topic)")
+    p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
+    p.add_argument("--workers", type=int, default=2, help="processes for extraction (default 2)")
+    p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
+                   help="optical flow the model is trained on; run and evaluate it with the same method")
+
+
+def _add_training_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--epochs", type=int, default=200, help="maximum epochs (early stopping ends sooner)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split, initial weights and batch order")
+    p.add_argument("--learning-rate", type=float, default=5e-3, help="Adam's initial learning rate (default 5e-3)")
+    p.add_argument("--init", type=Path, default=None, metavar="MODEL",
+                   help="start from this model's weights and input normalisation (fine-tuning; its architecture "
+                   "is kept and its SHA-256 recorded in the new card)")
+    p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=OTHERS_AS_NC,
+                   help="also train on segments that detect an annotated reaching/returning movement (no "
+                   f"transport), as not careful (default: {'on' if OTHERS_AS_NC else 'off'})")
+    p.add_argument("--other-weight", type=float, default=1.0,
+                   help="loss weight of such a reaching/returning example relative to a transport (default 1)")
+    p.add_argument("--prefix-augment", action="store_true",
+                   help="each epoch also train on one random prefix (25-100%% of its length) of every sequence, "
+                   "labelled as the whole movement, so provisional labels on a movement under way are good")
+    p.add_argument("--causal", action="store_true",
+                   help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
+    p.add_argument("--no-calibration", action="store_true",
+                   help="do not fit a temperature on the validation split (p_careful stays the raw ratio)")
 
 
 def add_parser(sub: Any) -> None:
@@ -17,89 +56,218 @@ def add_parser(sub: Any) -> None:
         "train", help="train the BiLSTM on bags (synthetic or your own recordings)",
         description="Extract V(t) segments from the bags with exactly the live nodes' stage code, match them to "
         "annotated transports (a segment covering >= 50% of a transport's span), and train the paper's BiLSTM "
-        "(Adam, BCE, exponential LR decay, batch 30, early stopping with patience 5). Extracted sequences are "
-        "cached, so retraining does not recompute optical flow.")
-    p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")
-    p.add_argument("--annotations", nargs="+", type=Path, metavar="CSV", default=None,
-                   help="one start_s,end_s,movement,label CSV per bag (default: the bag's annotation topic)")
+        "(Adam, BCE, exponential LR decay, batch 30, early stopping with patience 5). A temperature fitted on the "
+        "validation split calibrates p_careful. Extracted sequences are cached, so retraining does not recompute "
+        "optical flow.")
+    _add_data_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="model path prefix, e.g. models/my_lab")
-    p.add_argument("--epochs", type=int, default=200, help="maximum epochs (early stopping ends sooner)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split, initialisation and batches (default 0)")
     p.add_argument("--split", choices=("subject", "random"), default="subject",
                    help="hold out whole subjects (default) or a stratified random 72/8/20 split")
-    p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
-    p.add_argument("--workers", type=int, default=2, help="processes for extraction (default 2)")
-    p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
-                   help="optical flow the model is trained on; run and evaluate it with the same method")
+    _add_training_arguments(p)
     p.set_defaults(func=run)
 
+    p = sub.add_parser(
+        "learning-curve", help="held-out accuracy against the number of training subjects (1, 2, 4)",
+        description="Hold out some subjects for testing, train on 1, 2, 4, ... of the others (20% of their "
+        "sequences for validation), from scratch and, with --init, from an existing model; prints a table and "
+        "writes every run as JSON. Use it to decide how many people of a new lab to record.")
+    _add_data_arguments(p)
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument("--test-subjects", nargs="+", metavar="SUBJECT", help="the subjects to test on")
+    group.add_argument("--test-count", type=int, metavar="N", help="test on N subjects drawn with --seed")
+    p.add_argument("--sizes", nargs="+", type=int, default=[1, 2, 4], metavar="N",
+                   help="numbers of training subjects (default 1 2 4)")
+    p.add_argument("--draws", type=int, default=1, help="draws of training subjects per size, averaged (default 1)")
+    p.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    _add_training_arguments(p)
+    p.set_defaults(func=run_curve)
 
-def run(args: argparse.Namespace) -> int:
-    import torch
 
-    from carefulness_ros.cli.annotate_cmd import report_unlabelled
-    from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.ml.store import save_model
-    from carefulness_ros.ml.train import TrainConfig, collect_samples, split_samples, train
-
-    if args.epochs < 1:
-        raise UserError("--epochs must be at least 1")
-    torch.set_num_threads(1)
-    bags = find_bags(args.inputs)
-    if args.annotations and len(args.annotations) != len(bags):
-        raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
-    report_unlabelled("train", args.annotations, bags)
+def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
     from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import PipelineConfig
 
-    config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
-    outcomes = extract_many(bags, config, topic=args.image_topic, annotations=args.annotations,
+    return PipelineConfig(flow=FlowConfig(method=args.flow_method))
+
+
+def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
+    """Extract the bags (cached) and collect their labelled sequences; UserError on unreadable bags."""
+    from carefulness_ros.cli.annotate_cmd import report_unlabelled
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.ml.train import collect_samples
+
+    if args.epochs < 1:
+        raise UserError("--epochs must be at least 1")
+    if not args.learning_rate > 0:
+        raise UserError("--learning-rate must be positive")
+    if not args.other_weight > 0:
+        raise UserError("--other-weight must be positive")
+    bags = find_bags(args.inputs)
+    if args.annotations and len(args.annotations) != len(bags):
+        raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
+    report_unlabelled(command, args.annotations, bags)
+    outcomes = extract_many(bags, _pipeline_config(args), topic=args.image_topic, annotations=args.annotations,
                             workers=args.workers, use_cache=not args.no_cache, desc="extract")
     failed = [o for o in outcomes if o.features is None]
     for o in failed:
-        print(f"carefulness train: {o.error}", file=sys.stderr)
+        print(f"carefulness {command}: {o.error}", file=sys.stderr)
     if failed:
         raise UserError(f"{len(failed)} of {len(bags)} bags could not be read; fix or remove them and run again")
     features = [o.features for o in outcomes if o.features is not None]
     for f in features:
         if f.report.partial:
-            print(f"carefulness train: partly read: {f.report.summary()}", file=sys.stderr)
-        elif f.report.notes:
-            print(f"carefulness train: {f.path}: {'; '.join(f.report.notes)}", file=sys.stderr)
-    samples, stats = collect_samples(features)
+            print(f"carefulness {command}: partly read: {f.report.summary()}", file=sys.stderr)
+        elif f.report.notes:  # how the bag was read (stamps chosen, empty topics), once per bag
+            print(f"carefulness {command}: {f.path}: {'; '.join(f.report.notes)}", file=sys.stderr)
+    samples, stats = collect_samples(features, others_as_nc=args.others_as_nc)
+    others = (f"{stats.other_used} of the {stats.other_segments} other segments used as NC examples"
+              if args.others_as_nc else f"{stats.other_segments} other segments not used")
     print(f"{len(bags)} bags: {stats.transports} annotated transports, {stats.matched} matched to a segment, "
-          f"{stats.unmatched} unmatched; {stats.other_segments} other segments not used")
-    if not samples:
+          f"{stats.unmatched} unmatched; {others}")
+    if not any(s.is_transport for s in samples):
         raise UserError("no annotated transport matched a segment; check the annotations (or the bag's "
                         "ground-truth topic) and that the camera sees the movements")
-    train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=args.split)
+    return bags, samples, stats
+
+
+def _init_model(args: argparse.Namespace) -> LoadedModel | None:
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.ml.errors import ModelError
+    from carefulness_ros.ml.store import load_model
+
+    if args.init is None:
+        return None
+    try:
+        model = load_model(args.init)
+    except ModelError as err:
+        raise UserError(f"--init: {err}") from err
+    if args.causal and model.module.config.bidirectional:
+        raise UserError(f"--init {args.init} is a bidirectional model; drop --causal to fine-tune it")
+    if model.flow_method != args.flow_method:
+        raise UserError(f"--init {args.init} was trained on {model.flow_method} features, not {args.flow_method}; "
+                        f"pass --flow-method {model.flow_method}")
+    return model
+
+
+def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
+    from carefulness_ros.ml.model import ModelConfig
+    from carefulness_ros.ml.train import TrainConfig
+
+    train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=split, learning_rate=args.learning_rate,
+                               other_weight=args.other_weight, prefix_augment=args.prefix_augment,
+                               calibrate=not args.no_calibration)
+    model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
+    return train_config, model_config
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.ml.prefixes import prefix_accuracy
+    from carefulness_ros.ml.store import save_model
+    from carefulness_ros.ml.train import split_samples, train
+
+    torch.set_num_threads(1)
+    init = _init_model(args)
+    bags, samples, stats = _samples(args, "train")
+    train_config, model_config = _configs(args, args.split)
     try:
         train_set, val_set, test_set = split_samples(samples, train_config)
     except ValueError as err:
         raise UserError(str(err)) from err
-    counts = {name: {lab: sum(s.label == lab for s in part) for lab in ("C", "NC")}
+    counts = {name: {lab: sum(s.label == lab and s.is_transport for s in part) for lab in ("C", "NC")}
+              | {"other_NC": sum(not s.is_transport for s in part)}
               for name, part in (("train", train_set), ("validation", val_set), ("test", test_set))}
     print("split:", json.dumps(counts))
-    result = train(train_set, val_set, test_set, train_config)
+    result = train(train_set, val_set, test_set, train_config, model_config, init=init)
+    test: dict[str, Any] = result.test
+    if test:
+        transports = [s for s in test_set if s.is_transport]
+        test["prefixes"] = prefix_accuracy(_classifier_of(result), [s.speeds for s in transports],
+                                           [s.label for s in transports])
     extra = {
-        "description": "BiLSTM (32 units per direction) over tangential velocity V(t) at 15 Hz",
+        "description": f"{'BiLSTM' if result.module.config.bidirectional else 'causal LSTM'} "
+                       "(32 units per direction) over tangential velocity V(t) at 15 Hz",
         "training_data": {"bags": [b.name for b in bags], "sequences": counts,
                           "subjects": {"train": sorted({s.subject for s in train_set}),
                                        "validation": sorted({s.subject for s in val_set}),
                                        "test": sorted({s.subject for s in test_set})},
                           "matching": asdict(stats)},
-        "training": {**asdict(train_config), "best_epoch": result.best_epoch, "epochs_run": len(result.history)},
-        "features": {"flow_method": args.flow_method, "feature_rate_hz": config.flow.feature_rate_hz,
-                     "image_size": [config.flow.width, config.flow.height]},
-        "metrics": {"test": result.test, "final_epoch": result.history[-1]},
+        "training": {**asdict(train_config), "others_as_nc": args.others_as_nc, "best_epoch": result.best_epoch,
+                     "epochs_run": len(result.history)},
+        "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(args.init)},
+        "calibration": result.calibration,
+        "features": {"flow_method": args.flow_method, "feature_rate_hz": _pipeline_config(args).flow.feature_rate_hz,
+                     "image_size": [_pipeline_config(args).flow.width, _pipeline_config(args).flow.height]},
+        "metrics": {"test": test, "final_epoch": result.history[-1] if result.history else {}},
         "command": "carefulness train " + " ".join(sys.argv[2:]),
     }
     card = save_model(args.out, result.module, result.normalization, extra)
-    test = result.test
     if test:
         print(f"held-out test: accuracy {test['accuracy']:.3f}, F1(NC) {test['f1'] or 0:.3f}, "
               f"precision {test['precision'] or 0:.3f}, recall {test['recall'] or 0:.3f}, "
               f"confusion {json.dumps(test['confusion'])}")
+        cal = test["calibration"]
+        print(f"calibration: temperature {result.temperature:.3f}, ECE (10 bins) on the test transports "
+              f"{cal['uncalibrated']['ece']} before, {cal['calibrated']['ece']} after")
+        if "other_movements" in test:
+            print(f"reaching/returning labelled NC: {test['other_movements']['nc_fraction']:.3f} "
+                  f"of {test['other_movements']['sequences']}")
+        half = test["prefixes"]["by_fraction_seen"]["0.5"]
+        print(f"early recognition: accuracy {half['accuracy']} with half of each movement seen "
+              f"({half['relative']} of the final label's)")
     print(f"wrote {card} and {card.with_suffix('.safetensors').name} (best epoch {result.best_epoch})")
+    return 0
+
+
+def _classifier_of(result: Any) -> Any:
+    from carefulness_ros.ml.infer import CarefulnessClassifier
+
+    return CarefulnessClassifier(result.loaded())
+
+
+def run_curve(args: argparse.Namespace) -> int:
+    import random
+
+    import torch
+
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.ml.curve import learning_curve
+
+    torch.set_num_threads(1)
+    if args.draws < 1:
+        raise UserError("--draws must be at least 1")
+    init = _init_model(args)
+    _, samples, _ = _samples(args, "learning-curve")
+    subjects = sorted({s.subject for s in samples})
+    if args.test_subjects:
+        unknown = sorted(set(args.test_subjects) - set(subjects))
+        if unknown:
+            raise UserError(f"--test-subjects {' '.join(unknown)} not in the data (its subjects: "
+                            f"{' '.join(subjects)})")
+        test_subjects = set(args.test_subjects)
+    else:
+        if not 1 <= args.test_count < len(subjects):
+            raise UserError(f"--test-count must be between 1 and {len(subjects) - 1} (the data has "
+                            f"{len(subjects)} subjects)")
+        order = list(subjects)
+        random.Random(args.seed).shuffle(order)
+        test_subjects = set(order[:args.test_count])
+    train_config, model_config = _configs(args, "random")
+    pool = [s for s in samples if s.subject not in test_subjects]
+    test = [s for s in samples if s.subject in test_subjects]
+    try:
+        curve = learning_curve(pool, test, args.sizes, init, train_config, args.draws, model_config=model_config)
+    except ValueError as err:
+        raise UserError(str(err)) from err
+    curve["command"] = "carefulness learning-curve " + " ".join(sys.argv[2:])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(curve, indent=2) + "\n")
+    print(f"test subjects {' '.join(curve['test_subjects'])} ({curve['test_transports']} transports)")  # type: ignore[arg-type]
+    print(f"{'subjects':>8}  {'start':<8}  {'mean accuracy':>13}  {'min':>6}  {'max':>6}")
+    for row in curve["summary"]:  # type: ignore[attr-defined]
+        print(f"{row['subjects']:>8}  {row['start']:<8}  {row['mean_accuracy']!s:>13}  {row['min_accuracy']!s:>6}  "
+              f"{row['max_accuracy']!s:>6}")
+    print(f"wrote {args.out}")
     return 0

@@ -9,6 +9,10 @@ per_subject[name]) has the same fields:
   classification.per_class                {"C": {...}, "NC": {...}} precision/recall/f1 with that class positive
   recognition_time_ms.median / .mad       median and median absolute deviation
   other_movements.detected / .nc_fraction segments matching no transport, and the share labelled NC
+  calibration.ece / .n / .bins[{lo, hi, count, confidence, accuracy}]   reliability of p_careful on the
+                                          detected transports: 10 equal bins of p_careful, confidence = mean
+                                          p_careful in the bin, accuracy = fraction truly careful; ECE =
+                                          count-weighted mean |confidence - accuracy|
   kinematics.MD / .AD_MD                  per class medians, quartiles, n, and the rank-test p-value
   early_recognition.by_time_since_onset_s["0.5"|"0.75"|"1"|"1.5"] / .by_fraction_seen["0.25"|...|"1"]
                                           accuracy on detected transports of the label from the V(t) seen
@@ -30,6 +34,7 @@ import numpy as np
 
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
+from carefulness_ros.ml.calibration import reliability
 
 SCHEMA = "carefulness_ros.evaluation/1"
 EARLY_TIMES_S = (0.5, 0.75, 1.0, 1.5)  # time since onset at which early recognition is scored
@@ -167,6 +172,8 @@ def summarize(scored: Iterable[ScoredSegment], transports: Iterable[Annotation],
                                                for k, v in confusion.scores(lab).items() if k != "accuracy"}
                                          for lab in ("C", "NC")}},
         "early_recognition": _early_table(matched, scores["accuracy"]),
+        "calibration": reliability([s.segment.p_careful for s in matched],
+                                   [s.transport is not None and s.transport.label == "C" for s in matched]),
         "other_movements": {"detected": len(others),
                             "nc_fraction": round(sum(s.segment.label == "NC" for s in others) / len(others), 4)
                             if others else None},

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from carefulness_ros.ml.calibration import careful_probability
 from carefulness_ros.ml.model import LABELS
 from carefulness_ros.ml.shipped import DEFAULT_MODEL
 from carefulness_ros.ml.store import LoadedModel, load_model
@@ -17,8 +18,8 @@ from carefulness_ros.ml.store import LoadedModel, load_model
 @dataclass(frozen=True)
 class Prediction:
     label: str  # "C" or "NC"
-    p_careful: float  # sigmoid of the careful unit, renormalised against the not-careful unit
-    scores: tuple[float, float]  # raw sigmoid activations (C, NC)
+    p_careful: float  # calibrated: σ(c/T) / (σ(c/T) + σ(nc/T)) with the model's temperature T
+    scores: tuple[float, float]  # raw sigmoid activations (C, NC), before temperature scaling
 
     @property
     def careful(self) -> bool:
@@ -50,20 +51,23 @@ class CarefulnessClassifier:
         return self.model.short_hash
 
     @torch.inference_mode()
-    def predict_batch(self, sequences: Sequence[np.ndarray]) -> list[Prediction]:
-        if not sequences:
-            return []
+    def logits(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, 2) raw logits of the C and NC units (no temperature)."""
         if any(len(s) == 0 for s in sequences):
             raise ValueError("cannot classify an empty sequence")
         x, lengths = pad([np.nan_to_num(np.asarray(s, np.float32), nan=0.0, posinf=0.0) for s in sequences])
         x = self.model.normalization.apply(x)
         x = x * (torch.arange(x.shape[1])[None, :, None] < lengths[:, None, None])  # keep padding at zero
-        scores = torch.sigmoid(self.model.module(x, lengths)).numpy()
-        out = []
-        for c, nc in scores:
-            p = float(c / (c + nc)) if c + nc > 0 else 0.5
-            out.append(Prediction(LABELS[0] if c >= nc else LABELS[1], p, (float(c), float(nc))))
-        return out
+        return self.model.module(x, lengths).numpy()
+
+    def predict_batch(self, sequences: Sequence[np.ndarray]) -> list[Prediction]:
+        if not sequences:
+            return []
+        logits = self.logits(sequences)
+        scores = 1.0 / (1.0 + np.exp(-logits.astype(np.float64)))
+        p_careful = careful_probability(logits, self.model.temperature)
+        return [Prediction(LABELS[0] if c >= nc else LABELS[1], float(p), (float(c), float(nc)))
+                for (c, nc), p in zip(scores, p_careful, strict=True)]
 
     def predict(self, speeds: np.ndarray) -> Prediction:
         return self.predict_batch([speeds])[0]

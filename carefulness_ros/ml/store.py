@@ -13,6 +13,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from carefulness_ros.ml.calibration import MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
 
@@ -27,6 +28,7 @@ class LoadedModel:
     name: str
     sha256: str
     card: dict[str, Any]
+    temperature: float = 1.0  # of the output logits, fitted on the validation split (cards without it: 1)
 
     @property
     def short_hash(self) -> str:
@@ -100,6 +102,7 @@ def load_model(path: Path) -> LoadedModel:
         raise _fail(path, f"the card's config or normalization is malformed ({err})") from err
     if not (math.isfinite(mean) and math.isfinite(std) and std > 0):
         raise _fail(path, "the card's normalization is not finite and positive")
+    temperature = _temperature(path, card)
     try:
         tensors = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as err:
@@ -116,4 +119,20 @@ def load_model(path: Path) -> LoadedModel:
             raise _fail(path, f"tensor {key} holds non-finite values")
     module.load_state_dict(tensors)
     module.eval()
-    return LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card)
+    return LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card,
+                       temperature)
+
+
+def _temperature(path: Path, card: dict[str, Any]) -> float:
+    """The card's calibration temperature; models trained before calibration have none and use 1."""
+    calibration = card.get("calibration", {})
+    if not isinstance(calibration, dict):
+        raise _fail(path, "the card's calibration is not an object")
+    try:
+        temperature = float(calibration.get("temperature", 1.0))
+    except (TypeError, ValueError) as err:
+        raise _fail(path, f"the card's calibration temperature is not a number ({err})") from err
+    if not (math.isfinite(temperature) and MIN_TEMPERATURE <= temperature <= MAX_TEMPERATURE):
+        raise _fail(path, f"the card's calibration temperature {temperature} is outside "
+                    f"[{MIN_TEMPERATURE}, {MAX_TEMPERATURE}]")
+    return temperature

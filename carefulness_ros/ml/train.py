@@ -1,18 +1,26 @@
-"""Training the BiLSTM as the paper did: Adam, BCE, exponential LR decay, batch 30, early stopping (5)."""
+"""Training the BiLSTM as the paper did: Adam, BCE, exponential LR decay, batch 30, early stopping (5).
+
+Beyond the paper (each an option recorded in the card): reaching and returning segments as NC examples,
+random prefixes of each sequence for early recognition, a start from an existing model, and a temperature
+fitted on the validation split so that p_careful is calibrated.
+"""
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
 
-from carefulness_ros.core.evaluation import Confusion, match_segments
+from carefulness_ros.core.annotations import Annotation
+from carefulness_ros.core.evaluation import COVERAGE, Confusion, coverage, match_segments
 from carefulness_ros.io.extract import BagFeatures
+from carefulness_ros.ml.calibration import careful_probability, fit_temperature, negative_log_likelihood, reliability
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
 from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
 from carefulness_ros.ml.store import LoadedModel
@@ -29,6 +37,10 @@ class TrainConfig:
     split: str = "subject"  # subject: held-out people; random: stratified 72/8/20 over sequences
     train_fraction: float = 0.72
     val_fraction: float = 0.08
+    other_weight: float = 1.0  # loss weight of a reaching/returning (NC) example relative to a transport
+    prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
+    prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
+    calibrate: bool = True  # fit a temperature on the validation transports
 
 
 @dataclass(frozen=True)
@@ -38,6 +50,11 @@ class Sample:
     subject: str
     scenario: str
     bag: str
+    kind: str = "transport"  # or the kind of the annotated movement it covers (reach, return, other): an NC example
+
+    @property
+    def is_transport(self) -> bool:
+        return self.kind == "transport"
 
 
 @dataclass
@@ -47,10 +64,34 @@ class MatchStats:
     unmatched: int = 0
     segments: int = 0
     other_segments: int = 0
+    other_used: int = 0  # other segments taken as NC examples (others_as_nc)
 
 
-def collect_samples(features: Sequence[BagFeatures]) -> tuple[list[Sample], MatchStats]:
-    """Segments matched to annotated transports (>= 50% coverage) become labelled training sequences."""
+MAX_TRANSPORT_SHARE = 0.25  # an "other" example may lie at most this much of its length inside transports
+
+
+def _other_kind(start_ns: int, end_ns: int, annotations: Sequence[Annotation]) -> str | None:
+    """The kind of the non-transport movement a segment detects (>= 50% of it covered), else None.
+
+    A segment that lies largely inside a transport (a transport cut in two by a pause) is not one: its
+    label would be wrong, so it is not used.
+    """
+    length = max(1, end_ns - start_ns)
+    inside_transports = sum(max(0, min(end_ns, a.end_ns) - max(start_ns, a.start_ns))
+                            for a in annotations if a.is_transport)
+    if inside_transports > MAX_TRANSPORT_SHARE * length:
+        return None
+    best = max(((coverage(start_ns, end_ns, a), a.kind) for a in annotations if not a.is_transport),
+               default=(0.0, ""))
+    return best[1] if best[0] >= COVERAGE else None
+
+
+def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False) -> tuple[list[Sample], MatchStats]:
+    """Segments matched to annotated transports (>= 50% coverage) become labelled training sequences.
+
+    With `others_as_nc`, segments matching no transport that detect an annotated reaching, returning or
+    other movement are added as NC examples (the paper's network labels those NC).
+    """
     samples: list[Sample] = []
     stats = MatchStats()
     for f in features:
@@ -65,6 +106,16 @@ def collect_samples(features: Sequence[BagFeatures]) -> tuple[list[Sample], Matc
         for ti, si in sorted(match.transport_to_segment.items()):
             a = f.annotations[ti]
             samples.append(Sample(f.segments[si].speeds, a.label, a.subject or f.path.name, a.scenario, str(f.path)))
+        if not others_as_nc:
+            continue
+        for si, matched in enumerate(match.segment_to_transport):
+            seg = f.segments[si]
+            kind = _other_kind(seg.start_ns, seg.end_ns, f.annotations) if matched is None else None
+            if kind is None:
+                continue
+            near = min(f.annotations, key=lambda a: abs((a.start_ns + a.end_ns) - (seg.start_ns + seg.end_ns)))
+            samples.append(Sample(seg.speeds, "NC", near.subject or f.path.name, near.scenario, str(f.path), kind))
+            stats.other_used += 1
     return samples, stats
 
 
@@ -85,8 +136,9 @@ def split_samples(samples: Sequence[Sample], config: TrainConfig) -> tuple[list[
             parts[2 if s.subject in test_s else 1 if s.subject in val_s else 0].append(s)
         return parts
     train, val, test = [], [], []
-    for label in LABELS:
-        group = [s for s in samples if s.label == label]
+    groups = [[s for s in samples if s.label == label and s.is_transport] for label in LABELS]
+    groups += [[s for s in samples if not s.is_transport]]  # reaching/returning examples, split alike
+    for group in groups:
         rng.shuffle(group)
         n_train = round(len(group) * config.train_fraction)
         n_val = round(len(group) * config.val_fraction)
@@ -106,6 +158,19 @@ def _inputs(batch: Sequence[Sample], norm: Normalization) -> tuple[torch.Tensor,
     return norm.apply(x) * mask, lengths
 
 
+def _weights(batch: Sequence[Sample], config: TrainConfig) -> torch.Tensor | None:
+    """Per-example loss weights, or None when all are 1 (then the loss is the paper's plain mean)."""
+    if config.other_weight == 1.0 or all(s.is_transport for s in batch):
+        return None
+    return torch.tensor([1.0 if s.is_transport else config.other_weight for s in batch])
+
+
+def prefix(sample: Sample, fraction: float) -> Sample:
+    """The first `fraction` of a sequence (at least 2 samples), labelled as the whole movement."""
+    n = len(sample.speeds)
+    return replace(sample, speeds=sample.speeds[:min(n, max(2, math.ceil(fraction * n)))])
+
+
 @dataclass
 class TrainResult:
     module: CarefulnessBiLSTM
@@ -113,40 +178,78 @@ class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)
     best_epoch: int = 0
     test: dict[str, object] = field(default_factory=dict)
+    calibration: dict[str, object] = field(default_factory=lambda: {"temperature": 1.0})
+
+    @property
+    def temperature(self) -> float:
+        return float(self.calibration["temperature"])  # type: ignore[arg-type]
+
+    def loaded(self, name: str = "in-training") -> LoadedModel:
+        return LoadedModel(self.module, self.normalization, name, "", {}, self.temperature)
 
 
 def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequence[Sample],
           config: TrainConfig | None = None, model_config: ModelConfig | None = None,
-          progress: bool = True) -> TrainResult:
-    """Fit the network; the weights of the epoch with the lowest validation loss are kept."""
+          progress: bool = True, init: LoadedModel | None = None) -> TrainResult:
+    """Fit the network; the weights of the epoch with the lowest validation loss are kept.
+
+    With `init`, training starts from that model's weights and normalisation (its architecture is kept;
+    epoch 0, the unchanged model, competes in early stopping, so fine-tuning never ends worse on validation).
+    """
     config = config or TrainConfig()
+    if init is not None:
+        if model_config is not None and model_config != init.module.config:
+            raise ValueError(f"the init model {init.name} is a {init.module.config}, not the requested "
+                             f"{model_config}; drop the architecture options to fine-tune it")
+        model_config = init.module.config
     model_config = model_config or ModelConfig()
     if not train_set or not val_set:
         raise ValueError("training needs non-empty training and validation sets")
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    values = np.concatenate([s.speeds for s in train_set]).astype(np.float64)
-    norm = Normalization(float(values.mean()), float(values.std()) or 1.0)
+    prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
+    if init is None:
+        values = np.concatenate([s.speeds for s in train_set]).astype(np.float64)
+        norm = Normalization(float(values.mean()), float(values.std()) or 1.0)
+    else:
+        norm = init.normalization
     module = CarefulnessBiLSTM(model_config)
+    if init is not None:
+        module.load_state_dict(init.module.state_dict())
     optimizer = torch.optim.Adam(module.parameters(), lr=config.learning_rate)
     schedule = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     loss_fn = nn.BCEWithLogitsLoss()  # sigmoid outputs + binary cross-entropy, numerically stable
-    val_x, val_len = _inputs(val_set, norm)
-    val_y = _targets(val_set)
+    weighted_fn = nn.BCEWithLogitsLoss(reduction="none")
+
+    def loss_of(logits: torch.Tensor, y: torch.Tensor, w: torch.Tensor | None) -> torch.Tensor:
+        return loss_fn(logits, y) if w is None else (weighted_fn(logits, y).mean(1) * w).sum() / w.sum()
+
+    val_examples = list(val_set) + ([prefix(s, 0.5) for s in val_set] if config.prefix_augment else [])
+    val_x, val_len = _inputs(val_examples, norm)
+    val_y = _targets(val_examples)
+    val_w = _weights(val_examples, config)
     best_loss, best_state, best_epoch, waited = float("inf"), None, 0, 0
+    if init is not None:
+        module.eval()
+        with torch.no_grad():
+            best_loss = float(loss_of(module(val_x, val_len), val_y, val_w))
+        best_state = {k: v.detach().clone() for k, v in module.state_dict().items()}
     result = TrainResult(module, norm)
     bar = tqdm(range(1, config.epochs + 1), unit="epoch", desc="train", disable=None if progress else True)
     for epoch in bar:
         module.train()
-        order = rng.permutation(len(train_set))
+        epoch_set = list(train_set)
+        if config.prefix_augment:
+            epoch_set += [prefix(s, float(prefix_rng.uniform(config.prefix_min_fraction, 1.0))) for s in train_set]
+        order = rng.permutation(len(epoch_set))
         total, correct, seen = 0.0, 0, 0
         for start in range(0, len(order), config.batch_size):
-            batch = [train_set[i] for i in order[start:start + config.batch_size]]
+            batch = [epoch_set[i] for i in order[start:start + config.batch_size]]
             x, lengths = _inputs(batch, norm)
             y = _targets(batch)
             optimizer.zero_grad()
             logits = module(x, lengths)
-            loss = loss_fn(logits, y)
+            loss = loss_of(logits, y, _weights(batch, config))
             loss.backward()
             optimizer.step()
             total += loss.item() * len(batch)
@@ -156,7 +259,7 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
         module.eval()
         with torch.no_grad():
             val_logits = module(val_x, val_len)
-            val_loss = float(loss_fn(val_logits, val_y))
+            val_loss = float(loss_of(val_logits, val_y, val_w))
             val_acc = float((val_logits.argmax(1) == val_y.argmax(1)).float().mean())
         row = {"epoch": epoch, "loss": total / seen, "accuracy": correct / seen, "val_loss": val_loss,
                "val_accuracy": val_acc, "lr": float(schedule.get_last_lr()[0])}
@@ -175,16 +278,49 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     module.load_state_dict(best_state)
     module.eval()
     result.best_epoch = best_epoch
+    result.calibration = calibrate(module, norm, val_set) if config.calibrate else {"temperature": 1.0}
     if test_set:
-        result.test = evaluate_samples(module, norm, test_set)
+        result.test = evaluate_samples(module, norm, test_set, result.temperature)
     return result
 
 
-def evaluate_samples(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample]) -> dict[str, object]:
-    """Accuracy, confusion and NC-positive scores of the module on labelled sequences."""
-    classifier = CarefulnessClassifier(LoadedModel(module, norm, "in-training", "", {}))
-    predictions = classifier.predict_batch([s.speeds for s in samples])
-    confusion = Confusion.from_pairs([s.label for s in samples], [p.label for p in predictions])
-    return {"sequences": len(samples), "confusion": confusion.as_dict(), **confusion.scores("NC"),
-            "per_class": {"C": confusion.scores("C"), "NC": confusion.scores("NC")}}
+def sample_logits(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample]) -> np.ndarray:
+    """(N, 2) raw logits of the C and NC units for the samples' sequences."""
+    if not samples:
+        return np.zeros((0, 2), np.float32)
+    return CarefulnessClassifier(LoadedModel(module, norm, "in-training", "", {})).logits([s.speeds for s in samples])
 
+
+def calibrate(module: CarefulnessBiLSTM, norm: Normalization, val_set: Sequence[Sample]) -> dict[str, object]:
+    """Temperature scaling fitted on the validation transports (what the card stores as `calibration`)."""
+    transports = [s for s in val_set if s.is_transport]
+    logits = sample_logits(module, norm, transports)
+    careful = np.array([s.label == "C" for s in transports])
+    temperature = fit_temperature(logits, careful)
+    return {"temperature": temperature, "method": "temperature scaling of both output logits",
+            "fitted_on": f"{len(transports)} validation transports",
+            "validation_nll": {"before": round(negative_log_likelihood(careful_probability(logits), careful), 4),
+                               "after": round(negative_log_likelihood(careful_probability(logits, temperature),
+                                                                      careful), 4)}}
+
+
+def evaluate_samples(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample],
+                     temperature: float = 1.0) -> dict[str, object]:
+    """Accuracy, confusion, NC-positive scores and calibration on the transports; NC share of the others."""
+    transports = [s for s in samples if s.is_transport]
+    others = [s for s in samples if not s.is_transport]
+    logits = sample_logits(module, norm, transports)
+    predicted = ["C" if c >= nc else "NC" for c, nc in logits]
+    confusion = Confusion.from_pairs([s.label for s in transports], predicted)
+    careful = [s.label == "C" for s in transports]
+    out: dict[str, object] = {
+        "sequences": len(transports), "confusion": confusion.as_dict(), **confusion.scores("NC"),
+        "per_class": {"C": confusion.scores("C"), "NC": confusion.scores("NC")},
+        "calibration": {"temperature": temperature,
+                        "uncalibrated": reliability(careful_probability(logits), careful),
+                        "calibrated": reliability(careful_probability(logits, temperature), careful)}}
+    if others:
+        other_logits = sample_logits(module, norm, others)
+        out["other_movements"] = {"sequences": len(others),
+                                  "nc_fraction": round(float(np.mean(other_logits[:, 0] < other_logits[:, 1])), 4)}
+    return out
