@@ -101,7 +101,8 @@ class Damage:
 
 
 def _mb(n: int) -> str:
-    return f"{n / 1e6:.1f} MB"
+    """A file offset or size as a reader takes it in: kB below a megabyte (a chunk at 0.0 MB says nothing)."""
+    return f"{n / 1e6:.1f} MB" if n >= 1e6 else f"{n / 1e3:.1f} kB"
 
 
 # ---- MCAP --------------------------------------------------------------------------------------------------
@@ -390,7 +391,7 @@ class McapScan:
                 return  # the cut itself, reported by the caller
             nxt = self._resync(buf, pos + 1, limit, window, top)
             if nxt == limit and runs_past and top and not self.complete:
-                self._lose((pos, 0), (sys.maxsize, 0), f"cut off at {_mb(self.size)}")
+                self._lose((pos, 0), (sys.maxsize, 0), f"cut off at {_mb(self.size)} (or its end overwritten)")
                 return
             if chunk:
                 self._lose((chunk[2], pos), (chunk[2], nxt), f"records in the chunk at {_mb(chunk[2])} unreadable")

@@ -18,6 +18,7 @@ from carefulness_ros.io.bags import (
     IMAGE_TYPES,
     FrameClock,
     ReadReport,
+    damage_of,
     messages_of,
     open_reader,
     raw_header_stamp,
@@ -123,6 +124,7 @@ class BagPlayer(Node):
             self.report.error = f"{type(err).__name__}: {err}"
             self.get_logger().error(self.report.summary())
         finally:
+            self.report.damage = damage_of(self._reader)  # what a damaged bag lost, for the summary line
             self.finished.set()
 
     def _play_once(self) -> None:
