@@ -712,6 +712,24 @@ class RecoveringReader:
     def deserialize(self, rawdata: bytes, typ: str) -> object:
         return self._store.deserialize_cdr(rawdata, typ)
 
+    @property
+    def message_count(self) -> int:
+        return len(self._order)
+
+    @property
+    def start_time(self) -> int:
+        """Log time of the first recovered message [ns] (AnyReader's meaning)."""
+        return self._order[0][0] if self._order else 0
+
+    @property
+    def end_time(self) -> int:
+        """One past the log time of the last recovered message [ns] (AnyReader's meaning)."""
+        return self._order[-1][0] + 1 if self._order else 0
+
+    @property
+    def duration(self) -> int:
+        return self.end_time - self.start_time
+
     def _raw(self, i: int, entry: _Entry) -> bytes | None:
         scan = self._scans[i]
         if isinstance(scan, SqliteScan):
@@ -770,6 +788,9 @@ class GuardedReader:
 
     def deserialize(self, rawdata: bytes, typ: str) -> object:
         return self._reader.deserialize(rawdata, typ)
+
+    def __getattr__(self, name: str) -> Any:  # duration, topics, typestore, ...: as AnyReader has them
+        return getattr(self._reader, name)
 
     def messages(self, connections: Collection[Connection] = (), start: int | None = None,
                  stop: int | None = None) -> Iterator[tuple[Connection, int, bytes]]:
