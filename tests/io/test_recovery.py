@@ -241,3 +241,38 @@ def test_a_file_with_no_intact_record_is_one_clear_error(tmp_path: Path) -> None
     assert meta["rosbag2_bagfile_information"]["message_count"] == FRAMES
     with pytest.raises(BagError, match="cannot be opened as a bag"):
         open_reader(bag)
+
+
+def test_a_split_bag_with_one_damaged_file(tmp_path: Path) -> None:
+    """Two data files, the first cut in half: its first half and all of the second are read, in log-time order."""
+    parts = []
+    for k, frames in enumerate((range(FRAMES // 2), range(FRAMES // 2, FRAMES))):
+        part = tmp_path / f"part{k}"
+        with Writer(part, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            conn = writer.add_connection("camera/image_raw", IMAGE, typestore=STORE)
+            for i in frames:
+                writer.write(conn, START_NS + i * PERIOD_NS, STORE.serialize_cdr(_image(i), IMAGE))
+        parts.append(part)
+    bag = tmp_path / "split"
+    bag.mkdir()
+    names = []
+    for k, part in enumerate(parts):
+        names.append(f"split_{k}.mcap")
+        data_file(part).rename(bag / names[-1])
+    meta = yaml.safe_load((parts[0] / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]  # as rosbag2 writes a split recording: one list of files
+    info["relative_file_paths"] = names
+    info["message_count"] = FRAMES
+    info["topics_with_message_count"][0]["message_count"] = FRAMES
+    info["duration"]["nanoseconds"] = (FRAMES - 1) * PERIOD_NS
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    assert len(read_frames(bag)[0]) == FRAMES  # rosbags reads the intact split bag
+    first = bag / names[0]
+    os.truncate(first, first.stat().st_size // 2)
+    frames, report = read_frames(bag)
+    stamps = [t for t, _ in frames]
+    assert stamps == sorted(stamps)
+    assert 0.7 * FRAMES <= len(frames) < FRAMES, report.summary()
+    assert genuine(frames) == len(frames)
+    assert all(START_NS + i * PERIOD_NS in stamps for i in range(FRAMES // 2, FRAMES))  # the second file whole
+    assert f"{names[0]} cut off" in report.damage, report.damage
