@@ -246,11 +246,11 @@ def test_a_file_with_no_intact_record_is_one_clear_error(tmp_path: Path) -> None
 def test_a_split_bag_with_one_damaged_file(tmp_path: Path) -> None:
     """Two data files, the first cut in half: its first half and all of the second are read, in log-time order."""
     parts = []
-    for k, frames in enumerate((range(FRAMES // 2), range(FRAMES // 2, FRAMES))):
+    for k, indices in enumerate((range(FRAMES // 2), range(FRAMES // 2, FRAMES))):
         part = tmp_path / f"part{k}"
         with Writer(part, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
             conn = writer.add_connection("camera/image_raw", IMAGE, typestore=STORE)
-            for i in frames:
+            for i in indices:
                 writer.write(conn, START_NS + i * PERIOD_NS, STORE.serialize_cdr(_image(i), IMAGE))
         parts.append(part)
     bag = tmp_path / "split"
