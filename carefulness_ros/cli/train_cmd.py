@@ -216,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
                   f"of {test['other_movements']['sequences']}")
         half = test["prefixes"]["by_fraction_seen"]["0.5"]
         print(f"early recognition: accuracy {half['accuracy']} with half of each movement seen "
-              f"({half['relative']} of the final label's)")
+              f"({half['of_final']} of the final label's)")
     print(f"wrote {card} and {card.with_suffix('.safetensors').name} (best epoch {result.best_epoch})")
     return 0
 
