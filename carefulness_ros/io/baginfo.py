@@ -83,9 +83,9 @@ def _checksum(path: Path, info: dict[str, Any]) -> str:
 
 def bag_info(path: Path, on_message: Callable[[], None] | None = None) -> BagInfo:
     """Read every message of the bag (not deserialized) to count it, time it and find damage."""
+    reader = open_reader(path)  # first: it names what is wrong with a path that is no bag
     info = _metadata(path) if path.is_dir() else {}
     files = _data_files(path)
-    reader = open_reader(path)
     try:
         counts: Counter[str] = Counter()
         first: dict[str, int] = {}

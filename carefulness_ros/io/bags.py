@@ -154,8 +154,10 @@ def open_reader(path: Path) -> AnyReader:
         raise BagError(f"{path}: cannot be opened as a bag ({reason}), and no intact record was found") from err
     if not recovering.connections:
         recovering.close()
-        found = "; ".join([*problems, *recovering.damage.notes]) or "no channel or topic definitions"
-        raise BagError(f"{path}: cannot be opened as a bag, and no intact topic was found ({found})") from cause
+        damage = recovering.damage
+        found = "; ".join([*problems, *damage.notes, *(f"{loss.file} {loss.what}" for loss in damage.losses[:2])])
+        raise BagError(f"{path}: cannot be opened as a bag, and no intact topic definition was found "
+                       f"({found or 'the data files hold no Schema/Channel or topics table'})") from cause
     return recovering  # type: ignore[return-value]
 
 
