@@ -319,23 +319,22 @@ class Renderer:
         self.wall_color = tuple(int(c) for c in np.clip(wall, 0, 255))
         ramp = np.linspace(1.08, 0.85, HEIGHT)[:, None, None]
         img[:] = np.clip(wall * ramp, 0, 255).astype(np.uint8)
-        near: list[np.ndarray] = []  # a mask of what is nearer than a passer-by
-        if room is not None:
-            for item in [*room.clutter, *room.floor]:
-                self._shape(img, item)
-            near = [np.zeros((HEIGHT, WIDTH), np.uint8)] if room.walker is not None else []
-            for item in room.table_base:
-                self._shape(img, item)
-                for mask in near:
-                    self._shape(mask, item, 255)
+        # with a passer-by: a mask of what is nearer than them (the table and its legs)
+        near = np.zeros((HEIGHT, WIDTH), np.uint8) if room is not None and room.walker is not None else None
+        for item in [*room.clutter, *room.floor] if room is not None else []:
+            self._shape(img, item)
+        for item in room.table_base if room is not None else []:
+            self._shape(img, item)
+            if near is not None:
+                self._shape(near, item, 255)
         table = np.array([[TABLE_X[0], TABLE_Y, TABLE_Z[0]], [TABLE_X[1], TABLE_Y, TABLE_Z[0]],
                           [TABLE_X[1], TABLE_Y, TABLE_Z[1]], [TABLE_X[0], TABLE_Y, TABLE_Z[1]]])
         uv, _ = self.camera.project(table)
         top = tuple(int(c) for c in np.clip(np.array([120, 140, 160]) + rng.normal(0, 20, 3), 0, 255))
         cv2.fillConvexPoly(img, self._px(uv), top, self._line, self._shift)
-        if near:
-            cv2.fillConvexPoly(near[0], self._px(uv), 255, self._line, self._shift)
-            self._far = (near[0] < 128)[..., None]
+        if near is not None:
+            cv2.fillConvexPoly(near, self._px(uv), 255, self._line, self._shift)
+            self._far = (near < 128)[..., None]
         # a fixed, low-contrast texture (wood grain, wall paint) so the scene is not flat
         texture = cv2.GaussianBlur(rng.normal(0, 6, (HEIGHT, WIDTH)).astype(np.float32), (0, 0), 1.2)
         img = np.clip(img.astype(np.float32) + texture[..., None], 0, 255).astype(np.uint8)

@@ -31,6 +31,7 @@ from carefulness_ros.core.synth.kinematics import (
     speed_profile,
     transport_timing,
 )
+from carefulness_ros.core.synth.room import build_room, lighting
 from carefulness_ros.core.synth.scene import (
     HEIGHT,
     SCENARIOS,
@@ -217,8 +218,6 @@ class SessionRenderer:
     """
 
     def __init__(self, plan: SessionPlan, jpeg_quality: int = 0) -> None:
-        from carefulness_ros.core.synth.room import build_room, lighting
-
         self.plan = plan
         v = plan.variation
         rng = np.random.default_rng(plan.seed + 7919)
@@ -334,7 +333,7 @@ STILL_SESSIONS, STILL_S = 8, 75.0  # 10 minutes of rest in all
 
 
 def _variation_sessions(name: str, seed: int) -> list[SessionSpec]:
-    """vtune: training subjects, new seeds, knobs of set A; variation: new subjects, set B; still: rest only."""
+    """vtune: training subjects in new sessions; variation: new subjects; still: new subjects at rest."""
     specs: list[SessionSpec] = []
     if name == "still":
         for i in range(STILL_SESSIONS):
