@@ -459,6 +459,7 @@ class SqliteScan:
         self.losses: list[Loss] = []
         self.notes: list[str] = []
         self.expected_rows = expected_rows
+        self.counts: dict[int, int] = {}  # topic id -> rows, as the database counts them (if it can)
         # read-only and used by one reader at a time, but possibly from a player's thread
         self.con = sqlite3.connect(f"file:{path}?mode=ro&immutable=1", uri=True, check_same_thread=False)
         # a cut file is shorter than its header says, which sqlite refuses unless told to read what is there
@@ -482,6 +483,7 @@ class SqliteScan:
         header = self.path.open("rb").read(100)
         pages, page_size = int.from_bytes(header[28:32], "big"), int.from_bytes(header[16:18], "big") or 65536
         cut = self.path.stat().st_size < pages * page_size
+        self.counts = dict(self._rows("SELECT topic_id, count(*) FROM messages GROUP BY topic_id"))
         top = self._rows("SELECT max(id) FROM messages")
         upper = max(self.expected_rows, int(top[0][0] or 0) if top else 0)
         last = 0
@@ -651,6 +653,7 @@ class RecoveringReader:
                     self.compression[kind] = self.compression.get(kind, 0) + n
             else:
                 for tid, (topic, kind, fmt) in scan.topics.items():
+                    channel_counts[topic] += scan.counts.get(tid, 0)
                     encoding, text = scan.definitions.get(kind, ("", ""))
                     chans[tid] = (topic, kind, fmt, text)
                     definitions.append((kind, encoding, text))
@@ -685,7 +688,7 @@ class RecoveringReader:
         damage = self.damage
         damage.recovered = len(self._order)
         known = sum(c.msgcount for c in self.connections)
-        stats = [s for s in self._scans if isinstance(s, McapScan) and s.statistics]
+        stats = [s for s in self._scans if (s.statistics if isinstance(s, McapScan) else s.counts)]
         if info.get("message_count") is not None:
             damage.expected = max(int(info["message_count"]), damage.recovered)
         elif stats and len(stats) == len(self._scans):
