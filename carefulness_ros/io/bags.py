@@ -196,7 +196,7 @@ def choose_image_topic(reader: AnyReader, path: Path, topic: str | None) -> tupl
                            "this bag cannot be read as one camera")
         if message_count(reader, topic) == 0:
             raise BagError(f"{path}: the image topic {topic} holds no messages (image topics: {listing}); "
-                           "choose one with messages with --image-topic")
+                           "choose a topic that has messages with --image-topic")
         return chosen[0]
     filled = [(name, kind) for name, kind in topics if message_count(reader, name) > 0]
     if not filled:
