@@ -99,6 +99,19 @@ def test_containers(tmp_path: Path, writer: str) -> None:
     assert_pattern_found(_read(bag), len(stream.messages))
 
 
+def test_rosbag2_compression_rosbags_cannot_read_is_one_line(tmp_path: Path) -> None:
+    import yaml
+
+    bag = write_rosbags(tmp_path / "bag", [_stream(encoding="mono8")], storage="sqlite3", compression="file")
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"]["compression_format"] = "lz4"  # a compressor plugin rosbags lacks
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(BagError) as err:
+        _read(bag)
+    line = str(err.value)
+    assert "\n" not in line and line.startswith(f"{bag}: ") and "Compression format 'lz4' is not supported" in line
+
+
 @pytest.mark.parametrize("fmt", ["jpeg", "png", "rgb8; jpeg compressed bgr8", "bgr8; png compressed bgr8",
                                  "mono8; jpeg compressed mono8"])
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
