@@ -77,6 +77,9 @@ def image_to_gray(msg: Any) -> np.ndarray:
 def compressed_to_gray(msg: Any) -> np.ndarray:
     """A sensor_msgs/CompressedImage (jpeg, png) as a 2-D uint8 grayscale array."""
     fmt = str(msg.format).lower()
+    if "compresseddepth" in fmt:  # image_transport's depth plugin: a header before the PNG, depth not light
+        raise ImageError(f"compressed format {msg.format!r} is a depth map, not a camera image; choose the camera's "
+                         "image topic with --image-topic")
     if not any(token in fmt for token in ("jpeg", "jpg", "png")):
         raise ImageError(f"unsupported compressed format {msg.format!r}; publish jpeg or png")
     data = msg.data

@@ -230,6 +230,8 @@ def test_small_offsets_and_ordinary_bags_have_no_note(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("build", "problem"), [
     (lambda: _stream(compressed="h264"), "unsupported compressed format 'h264'; publish jpeg or png"),
+    (lambda: _stream(compressed="16UC1; compressedDepth png"), "compressed format '16UC1; compressedDepth png' is a "
+     "depth map, not a camera image; choose the camera's image topic with --image-topic"),
     (lambda: _stream(encoding="mono8"), "unsupported image encoding '32FC1'"),
 ])
 def test_unconvertible_frames_are_one_line(tmp_path: Path, build: Callable[[], Stream], problem: str) -> None:
