@@ -178,12 +178,13 @@ def wall_clutter(variation: Variation, seed: int) -> tuple[Color | None, list[Bo
         return None, []
     rng = _rng(seed, CLUTTER)
     wall_z, level = variation.room_depth_m, variation.clutter
-    out = Room()
+    wall: Color | None = None
+    items: list[Box | Quad] = []
     if variation.clutter_style == "b":
-        out.wall = tuple(int(v) for v in rng.integers(200, 228, 3))  # type: ignore[assignment]
+        wall = _color(rng, 200, 228)  # a light wall
         kinds: tuple[str, ...] = ("boards", "blinds", "whiteboard", "picture", "boards")
         widths = {"boards": (0.6, 1.4), "blinds": (0.8, 1.2), "whiteboard": (0.9, 1.3), "picture": (0.3, 0.6)}
-        out.clutter += _conduit(wall_z, rng) if rng.random() < level else []
+        items += _conduit(wall_z, rng) if rng.random() < level else []
     else:
         kinds = ("bookcase", "door", "poster", "bookcase")
         widths = {"bookcase": (0.8, 1.0), "door": (0.95, 1.05), "poster": (0.4, 0.7)}
@@ -197,22 +198,22 @@ def wall_clutter(variation: Variation, seed: int) -> tuple[Color | None, list[Bo
                 break
             x0 = x if side > 0 else -x - width
             if kind == "bookcase":
-                out.clutter += _bookcase(x0, width, wall_z, rng, 0.5 + 0.5 * level)
+                items += _bookcase(x0, width, wall_z, rng, 0.5 + 0.5 * level)
             elif kind == "door":
-                out.clutter += _door(x0, width, wall_z, rng)
+                items += _door(x0, width, wall_z, rng)
             elif kind == "poster":
-                out.clutter += _poster(x0, width, float(rng.uniform(0.9, 1.3)), width * 1.4, wall_z, rng)
+                items += _poster(x0, width, float(rng.uniform(0.9, 1.3)), width * 1.4, wall_z, rng)
             elif kind == "boards":
-                out.clutter += _boards(x0, width, wall_z, rng)
+                items += _boards(x0, width, wall_z, rng)
             elif kind == "blinds":
-                out.clutter += _blinds(x0, width, wall_z, rng)
+                items += _blinds(x0, width, wall_z, rng)
             elif kind == "whiteboard":
-                out.clutter += _whiteboard(x0, width, wall_z, rng)
+                items += _whiteboard(x0, width, wall_z, rng)
             else:
-                out.clutter += _picture(x0, width, wall_z, rng)
+                items += _picture(x0, width, wall_z, rng)
             x += width + float(rng.uniform(0.05, 0.3))
             filled += width
-    return out.wall, out.clutter
+    return wall, items
 
 
 def floor_and_table(wall_z: float, camera: Camera) -> tuple[list[Box | Quad], list[Box | Quad]]:
