@@ -129,6 +129,31 @@ def _early_markdown(results: dict[str, Any]) -> list[str]:
     return out
 
 
+def _reliability_png(results: dict[str, Any], path: Path) -> bool:
+    """Reliability diagram of p_careful on the detected transports: fraction careful against mean p_careful."""
+    bins = [b for b in results.get("calibration", {}).get("bins", []) if b["count"]]
+    if not bins:
+        return False
+    fig, ax = plt.subplots(figsize=(3.8, 3.6))
+    ax.plot([0, 1], [0, 1], color="gray", ls="--", lw=0.8, label="calibrated")
+    ax.bar([(b["lo"] + b["hi"]) / 2 for b in bins], [b["accuracy"] for b in bins], width=0.09, alpha=0.6,
+           color="tab:green", label="fraction truly careful")
+    ax.plot([b["confidence"] for b in bins], [b["accuracy"] for b in bins], marker="o", color="black", lw=0.8,
+            label="at the bin's mean p_careful")
+    for b in bins:
+        ax.text((b["lo"] + b["hi"]) / 2, 0.02, str(b["count"]), ha="center", fontsize=6)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("p_careful")
+    ax.set_ylabel("fraction careful")
+    ax.set_title(f"reliability of p_careful, ECE {results['calibration']['ece']}", fontsize=9)
+    ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
 def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: Path,
                  timelines: int = 3) -> Path:
     out.mkdir(parents=True, exist_ok=True)
@@ -161,6 +186,9 @@ def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: P
     if results.get("annotated") and _early_png(results, out / "early_recognition.png"):
         lines += ["## Early recognition (accuracy against time since onset and fraction seen)", "",
                   "![early recognition](early_recognition.png)", "", *_early_markdown(results), ""]
+    if results.get("annotated") and _reliability_png(results, out / "reliability.png"):
+        lines += ["## Calibration of p_careful (reliability diagram; bar labels are counts)", "",
+                  "![reliability](reliability.png)", ""]
     lines += ["## V(t) timelines", ""]
     for i, o in enumerate([o for o in outcomes if o.features is not None][:timelines]):
         _timeline_png(o, out / f"timeline_{i}.png")

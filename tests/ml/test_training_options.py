@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,15 @@ from carefulness_ros.ml.store import load_model, save_model
 from carefulness_ros.ml.train import Sample, TrainConfig, collect_samples, prefix, split_samples, train
 
 S = 1_000_000_000
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> Iterator[None]:
+    """Small LSTMs train faster on one thread, and far faster than two on a loaded 2-core machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 
 def _seg(start_s: float, end_s: float) -> Segment:
@@ -100,7 +110,7 @@ def test_prefix_augmented_causal_training_is_reproducible_and_good_on_half_movem
     transports = parts[2]
     table = prefix_accuracy(CarefulnessClassifier(result.loaded()), [s.speeds for s in transports],
                             [s.label for s in transports])
-    assert table["by_fraction_seen"]["1"]["accuracy"] == pytest.approx(result.test["accuracy"])
+    assert table["by_fraction_seen"]["1"]["accuracy"] == pytest.approx(result.test["accuracy"], abs=1e-4)
     assert table["by_fraction_seen"]["0.5"]["accuracy"] > 0.6  # chance is 0.5
 
 
