@@ -44,7 +44,8 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("record", help="record the pipeline's topics into an MCAP bag (for Foxglove or re-evaluation)")
     p.add_argument("out", type=Path, help="bag directory to create")
-    topics = ["carefulness/velocity", "carefulness/segments", "carefulness/labels", "ground_truth/movements"]
+    topics = ["carefulness/velocity", "carefulness/segments", "carefulness/labels", "carefulness/early_labels",
+              "ground_truth/movements"]
     p.add_argument("--topics", nargs="+", metavar="TOPIC", default=topics,
                    help=f"topics to record, relative ones in the current namespace (default: {' '.join(topics)})")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
