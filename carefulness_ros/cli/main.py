@@ -39,10 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Training set (14 subjects, 2 Shelves sessions each) and evaluation groups "
                        "G1 (5 subjects: Shelves, Simple Table) and G2 (6: Shelves, Advanced Table); one bag a session.")
     p.add_argument("out", type=Path, help="directory to write into (created)")
-    p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all", "vtune", "variation", "still"),
+    p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all", "vtune", "variation", "flat", "still"),
                    default="all", help="which dataset to write; eval is g1 and g2, all is train, g1 and g2; vtune "
                    "(training subjects, for choosing defaults), variation (held out) and still (held out, nobody "
-                   "moving) vary camera, room and person as core/synth/variation.py lists (default: %(default)s)")
+                   "moving) vary camera, room and person as core/synth/variation.py lists; flat (held out) is drawn "
+                   "by the independent flat 2D renderer (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default 0)")
     p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
     p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage instead of raw Image frames")

@@ -15,6 +15,9 @@ NS_PER_S = 1_000_000_000
 # Fast DDS's shared-memory path); rounding here, in the stage, gives offline evaluation the same numbers.
 FLOW_DTYPE = np.float16
 _ONES = (1.0, 1.0, 1.0, 1.0)
+_GATE_UNITS = 8.0  # the change gate measures frame differences in 1/8 grey levels
+NOISE_QUANTILE = 0.95
+NOISE_RISE = 1.02
 
 
 def to_half(flow: np.ndarray) -> np.ndarray:
@@ -51,6 +54,19 @@ class FlowConfig:
                                   "starts a new pair (camera gap) [s]", 0.05, 10.0)
     decimation_tolerance: float = field(0.25, "A frame is kept when it arrives no earlier than this fraction "
                                         "of a period before the next 15 Hz tick (absorbs jitter)", 0.0, 0.5)
+    brightness_compensation: bool = field(True, "Scale the earlier frame of each pair to the later one's mean "
+                                          "brightness before flow (exposure and white-balance flicker, lighting "
+                                          "drift); false is the paper's front end")
+    change_gate: float = field(4.0, "Keep flow only where the smoothed frame difference exceeds this many robust "
+                               "noise deviations of it (silences flow that no intensity change supports: noise "
+                               "along still straight edges, compression); 0 disables (the paper's front end)",
+                               0.0, 50.0)
+    change_blur: int = field(5, "Side of the box filter that smooths the frame difference before the change gate "
+                             "[px]", 1, 11)
+    change_dilation: int = field(7, "The change mask is dilated by this square before it gates the flow, so "
+                                 "the inside of a moving limb keeps its flow [px]; 0 disables", 0, 63)
+    change_floor: float = field(2.0, "Smallest smoothed frame difference the change gate ever accepts, for "
+                                "noise-free video [grey levels]", 0.0, 255.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -104,6 +120,58 @@ class Decimator:
         self._next_tick = None
 
 
+def match_brightness(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """`previous` scaled to `current`'s mean brightness (a global gain change is not motion)."""
+    m0, m1 = cv2.mean(previous)[0], cv2.mean(current)[0]
+    if m0 < 1.0 or abs(m1 / m0 - 1.0) < 1e-3:
+        return previous
+    return cv2.convertScaleAbs(previous, alpha=m1 / m0)
+
+
+class ChangeGate:
+    """Where the frame difference says something changed: a uint8 mask (1 = changed) at the frame's size.
+
+    Along a still straight edge the flow is unconstrained (the aperture problem), so sensor noise moves it
+    coherently; the frame difference there stays at the noise level. The noise level is measured on each
+    pair from the smoothed difference itself (robust: most of the image is still), so the gate follows the
+    camera's noise and compression without tuning.
+    """
+
+    def __init__(self, config: FlowConfig) -> None:
+        self._k = config.change_gate
+        self._blur = (config.change_blur, config.change_blur)
+        self._floor = config.change_floor
+        d = config.change_dilation
+        self._dilate = cv2.getStructuringElement(cv2.MORPH_RECT, (d, d)) if d > 1 else None
+        self._noise: float | None = None
+
+    def reset(self) -> None:
+        """Forget the noise level (a new stream)."""
+        self._noise = None
+
+    def mask(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+        diff = cv2.subtract(current, previous, dtype=cv2.CV_16S)
+        # |box mean of the difference| in 1/8 grey levels as uint8 (saturating at 32 levels, far above any noise
+        # level): the unnormalised box sum is exact in int16 for boxes up to 11 px, so nothing is rounded away
+        total = cv2.boxFilter(diff, -1, self._blur, normalize=False, borderType=cv2.BORDER_REFLECT)
+        smooth = cv2.convertScaleAbs(total, alpha=_GATE_UNITS / (self._blur[0] * self._blur[1]))
+        # The noise level: the 95th percentile of |difference| (1.960 sigma for Gaussian noise), high because
+        # compression leaves most of a flat image's difference exactly zero and puts its noise in a heavy tail.
+        hist = cv2.calcHist([smooth], [0], None, [256], [0, 256]).ravel()
+        noise = float(np.searchsorted(np.cumsum(hist), NOISE_QUANTILE * smooth.size)) / 1.960
+        # A movement filling part of the image inflates it: the level follows a fall at once but a rise only by
+        # NOISE_RISE a pair, so a movement keeps the still scene's threshold while a real change of the camera's
+        # noise is followed within seconds
+        if self._noise is not None:
+            noise = min(noise, max(self._noise, _GATE_UNITS / 8) * NOISE_RISE)
+        self._noise = noise
+        threshold = max(self._k * noise, self._floor * _GATE_UNITS)
+        mask: np.ndarray = (smooth > threshold).view(np.uint8)
+        if self._dilate is not None:
+            mask = cv2.dilate(mask, self._dilate)
+        return mask
+
+
 def to_gray(image: np.ndarray, width: int, height: int) -> np.ndarray:
     """Any uint8 gray/BGR image to a `width` x `height` uint8 grayscale image."""
     if image.ndim == 3:
@@ -127,6 +195,7 @@ class OpticalFlowStage:
         self._previous: np.ndarray | None = None
         self._previous_stamp: int | None = None
         self._dis = None
+        self._gate = ChangeGate(self.config) if self.config.change_gate > 0 else None
         if self.config.method == "dis":
             preset = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
                       "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}[self.config.dis_preset]
@@ -166,7 +235,11 @@ class OpticalFlowStage:
         if dt_s > self.config.max_pair_gap_s:
             self.counters.gaps += 1
             return None
+        if self.config.brightness_compensation:
+            previous = match_brightness(previous, gray)
         flow = self._flow(previous, gray)
+        if self._gate is not None:  # flow where nothing changed is zeroed (bitwise: 0.3 ms, a boolean index 2.7)
+            flow = cv2.bitwise_and(flow, flow, mask=self._gate.mask(previous, gray))
         flow *= np.float32(1.0 / dt_s)
         # beyond 65504 px/s becomes inf: counted by the velocity stage
         return FlowSample(stamp_ns=stamp_ns, dt_s=dt_s, flow=to_half(flow), previous_ns=last)
@@ -182,3 +255,5 @@ class OpticalFlowStage:
         self._decimator.reset()
         self._previous = None
         self._previous_stamp = None
+        if self._gate is not None:
+            self._gate.reset()

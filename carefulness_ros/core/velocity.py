@@ -18,19 +18,23 @@ class RegionConfig:
     """How the moving region is cut out of the flow field (defaults measured; see README 'Moving region')."""
 
     magnitude_threshold: float = field(
-        20.0, "A pixel starts to count as moving when its flow magnitude exceeds this [px/s]", 0.0, 10000.0)
+        6.0, "A pixel starts to count as moving when its flow magnitude exceeds this [px/s]", 0.0, 10000.0)
     release_threshold: float = field(
-        12.0, "While the previous sample had a moving region, pixels above this count [px/s] (hysteresis "
+        3.0, "While the previous sample had a moving region, pixels above this count [px/s] (hysteresis "
         "that keeps slow decelerations; set equal to magnitude_threshold to disable)", 0.0, 10000.0)
     opening_kernel: int = field(
         5, "Side of the square morphological opening that removes noise speckles [px]; 0 disables", 0, 31)
     min_component_area: int = field(
-        60, "Connected moving blobs smaller than this are dropped as noise [px]", 0, 76800)
+        150, "Connected moving blobs smaller than this are dropped as noise [px]", 0, 76800)
     min_area_fraction: float = field(
-        0.003, "Below this fraction of the image moving, the scene is at rest", 0.0, 1.0)
-    component_mode: str = field(
-        "signed", "How u, v are averaged over the region: signed (paper) or absolute (no cancellation "
-        "between parts moving in opposite directions)", choices=("signed", "absolute"))
+        0.001, "Below this fraction of the image moving, the scene is at rest", 0.0, 1.0)
+    region_speed: str = field(
+        "quantile", "How the region's speed is read: quantile (that quantile of the flow magnitude over the "
+        "region: follows the fastest part, the hand, and parts moving in opposite directions do not cancel), "
+        "signed (the paper: norm of the signed mean of u, v) or absolute (norm of the mean of |u|, |v|)",
+        choices=("quantile", "signed", "absolute"))
+    speed_quantile: float = field(
+        0.9, "The quantile of the flow magnitude over the region that region_speed=quantile reads", 0.0, 1.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -44,9 +48,9 @@ class VelocitySample:
     """One sample of the feature series."""
 
     stamp_ns: int
-    u: float  # px/s
+    u: float  # px/s, signed mean over the region
     v: float  # px/s
-    speed: float  # V = sqrt(u^2 + v^2 + dt^2), px/s
+    speed: float  # V = sqrt(s^2 + dt^2), s = the region's speed (region_speed; sqrt(u^2 + v^2) when signed)
     dt_s: float
     moving_fraction: float
 
@@ -99,15 +103,26 @@ class VelocityStage:
         mask = self.moving_region(flow, c.release_threshold if self._was_moving else c.magnitude_threshold)
         area = int(cv2.countNonZero(mask))
         fraction = area / mask.size
-        u = v = 0.0
+        u = v = s = 0.0
         self._was_moving = area > 0 and fraction >= c.min_area_fraction
         if self._was_moving:
-            source = np.abs(flow) if c.component_mode == "absolute" else flow
-            u, v = (float(x) for x in cv2.mean(source, mask=mask)[:2])
+            u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2])
+            s = self._region_speed(flow, mask, u, v)
         else:
             fraction = 0.0
-        return VelocitySample(stamp_ns=stamp_ns, u=u, v=v, speed=tangential_velocity(u, v, dt_s), dt_s=dt_s,
+        return VelocitySample(stamp_ns=stamp_ns, u=u, v=v, speed=tangential_velocity(s, 0.0, dt_s), dt_s=dt_s,
                               moving_fraction=fraction)
+
+    def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float) -> float:
+        c = self.config
+        if c.region_speed == "signed":
+            return math.hypot(u, v)
+        if c.region_speed == "absolute":
+            au, av = cv2.mean(np.abs(flow), mask=mask)[:2]
+            return math.hypot(au, av)
+        magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])[mask.view(bool)]
+        k = min(len(magnitude) - 1, int(c.speed_quantile * (len(magnitude) - 1) + 0.5))
+        return float(np.partition(magnitude, k)[k])
 
     def reset(self) -> None:
         """Forget whether the previous sample was moving."""

@@ -34,10 +34,15 @@ def translated_stream(speed_px_s: float, fps: float, seconds: float, jitter_s: f
         t += 1.0 / fps
 
 
+# The whole image moving is what the change gate is not for (it measures the noise on the still part of the
+# image); these known-answer tests of the flow itself turn it off. Gate tests are in test_change_gate.py.
+WHOLE_FRAME = FlowConfig(change_gate=0.0)
+
+
 @pytest.mark.parametrize(("fps", "jitter"), [(30.0, 0.0), (25.0, 0.0), (30.0, 0.004)])
 def test_translation_speed_is_measured_within_5_percent_at_15_hz(fps: float, jitter: float) -> None:
     speed = 60.0
-    flow_stage, velocity = OpticalFlowStage(), VelocityStage()
+    flow_stage, velocity = OpticalFlowStage(WHOLE_FRAME), VelocityStage()
     speeds, stamps = [], []
     for stamp, frame in translated_stream(speed, fps, 3.0, jitter):
         sample = flow_stage.update(stamp, frame)
@@ -87,7 +92,7 @@ def test_flow_configuration_is_validated() -> None:
 
 
 def test_dis_method_measures_the_same_speed() -> None:
-    flow_stage, velocity = OpticalFlowStage(FlowConfig(method="dis")), VelocityStage()
+    flow_stage, velocity = OpticalFlowStage(FlowConfig(method="dis", change_gate=0.0)), VelocityStage()
     speeds = []
     for stamp, frame in translated_stream(60.0, 30.0, 2.0):
         sample = flow_stage.update(stamp, frame)
@@ -116,7 +121,7 @@ def test_a_frame_rate_change_mid_stream_keeps_the_15_hz_series() -> None:
 def test_the_stage_rounds_flow_to_half_floats_within_their_precision() -> None:
     """Offline and live see the same numbers: the stage itself rounds to what the FlowField carries."""
     (t0, a), _, (t1, b) = list(translated_stream(45.0, 30.0, 0.1))
-    stage = OpticalFlowStage()
+    stage = OpticalFlowStage(WHOLE_FRAME)
     assert stage.update(t0, a) is None
     sample = stage.update(t1, b)
     assert sample is not None and sample.flow.dtype == np.float16

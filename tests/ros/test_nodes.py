@@ -19,6 +19,7 @@ from carefulness_ros.ros.optical_flow import OpticalFlowNode
 from carefulness_ros.ros.segmentation import SegmentationNode
 from carefulness_ros.ros.spin import StartupError
 from carefulness_ros.ros.velocity import VelocityNode
+from tests.core.test_change_gate import patch_stream
 from tests.core.test_flow import translated_stream
 from tests.ros.harness import ros
 
@@ -43,6 +44,11 @@ def prime(h, pub, node) -> None:
     raise AssertionError("the camera link never delivered a frame")
 
 
+def moving_patch(speed: float, seconds: float):
+    """(stamp, gray frame) of a textured patch sliding right over a still scene after 0.3 s of rest."""
+    return ((stamp, frame) for stamp, _, frame in patch_stream([(speed, 0.0)], seconds, still_s=0.3))
+
+
 def feed(h, pub, node, frames, offset_ns: int = 10 * NS) -> None:
     """Publish frames one at a time, each once the stage has taken the previous (the newest would win)."""
     for stamp, frame in frames:
@@ -57,7 +63,8 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         flows = h.collect(FlowField, "carefulness/flow", qos.STAGE)
         pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
         prime(h, pub, node)
-        feed(h, pub, node, translated_stream(45.0, 30.0, 1.5))  # after a gap: no pair with the warm-up frame
+        # a textured patch sliding right at 45 px/s over a still scene, after a gap: no pair with the warm-up
+        feed(h, pub, node, moving_patch(45.0, 1.5))
         # 45 frames at 30 fps: 23 kept at 15 Hz, the first only starts a pair
         assert h.spin_until(lambda: len(flows) == 22, 5.0), len(flows)
         f = flows[-1]
@@ -65,7 +72,9 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         assert f.dt == pytest.approx(1 / 15, rel=1e-3)
         assert f.encoding == "16FC2" and len(f.data) == 240 * 320 * 2 * 2  # half floats: 307 kB
         field = np.frombuffer(f.data, "<f2").reshape(240, 320, 2).astype(np.float32)
-        assert abs(np.median(field[60:180, 60:260, 0])) == pytest.approx(45.0, rel=0.08)
+        moving = np.hypot(field[..., 0], field[..., 1]) > 10.0
+        assert 0.02 < moving.mean() < 0.3  # the patch and its surroundings; the still scene's flow is gated off
+        assert np.median(field[moving, 0]) == pytest.approx(45.0, rel=0.15)
         assert node._counters["dropped_superseded"] == 0
 
 
@@ -179,13 +188,16 @@ def test_debug_outputs_show_the_flow_and_the_moving_region_when_subscribed() -> 
         masks = h.collect(Image, "carefulness/debug/moving_region", qos.DEBUG)
         pub = h.publisher(Image, "camera/image_raw", qos.CAMERA_OUT)
         prime(h, pub, flow_node)
-        feed(h, pub, flow_node, translated_stream(45.0, 30.0, 1.0))
+        feed(h, pub, flow_node, moving_patch(45.0, 1.0))
         assert h.spin_until(lambda: len(flow_images) >= 3 and len(masks) >= 3, 5.0), (len(flow_images), len(masks))
         mask = np.frombuffer(masks[-1].data, np.uint8).reshape(240, 320)
         assert masks[-1].encoding == "mono8" and set(np.unique(mask)) <= {0, 255}
-        assert (mask == 255).mean() > 0.8  # the whole texture moves (less at the borders it enters through)
+        assert 0.03 < (mask == 255).mean() < 0.3  # the 60x60 patch moves, the scene around it does not
+        assert mask[90:150, :].mean() > 4 * mask[160:, :].mean()  # and it is where the patch is
         colour = np.frombuffer(flow_images[-1].data, np.uint8).reshape(240, 320, 3)
-        assert flow_images[-1].encoding == "bgr8" and colour.mean() > 20  # 45 px/s shows as colour
+        assert flow_images[-1].encoding == "bgr8"
+        brightest = colour.max(axis=2)
+        assert brightest[mask == 255].mean() > 20 > 4 * brightest[mask == 0].mean()  # 45 px/s shows, the rest dark
 
 
 def test_segmentation_node_emits_movements_when_they_end() -> None:

@@ -344,8 +344,8 @@ def _variation_sessions(name: str, seed: int) -> list[SessionSpec]:
     for i in range(VARIATION_SUBJECTS):
         if name == "vtune":  # every other training subject, sessions seeded apart from theirs
             subject, base = _subject(seed, "train", 2 * i, 0.07), seed * 1000 + 2 * i * 10 + 5
-        else:
-            subject, base = _subject(seed, name, i, 0.1), seed * 1000 + 900 + i * 10
+        else:  # variation, flat: new subjects
+            subject, base = _subject(seed, name, i, 0.1), seed * 1000 + (900 if name == "variation" else 950) + i * 10
         for k, scenario in enumerate(("shelves", "advanced_table", "simple_table")):
             rng = np.random.default_rng([seed, sum(map(ord, name)), i, k])
             specs.append(SessionSpec(name, name, scenario, subject, base + k, VARIATION_TRIALS,
@@ -356,7 +356,7 @@ def _variation_sessions(name: str, seed: int) -> list[SessionSpec]:
 def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
     """The paper-like datasets 'train' (14 subjects), 'g1' / 'g2' (evaluation groups of new subjects), and the
     variation datasets 'vtune', 'variation', 'still' (core/synth/variation.py says which is which)."""
-    if name in ("vtune", "variation", "still"):
+    if name in ("vtune", "variation", "flat", "still"):
         return _variation_sessions(name, seed)
     specs: list[SessionSpec] = []
     if name == "train":
@@ -371,7 +371,7 @@ def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
             specs += [SessionSpec(name, name.upper(), "shelves", subject, base),
                       SessionSpec(name, name.upper(), second, subject, base + 1)]
     else:
-        raise ValueError(f"unknown dataset {name!r}; use train, g1, g2, vtune, variation or still")
+        raise ValueError(f"unknown dataset {name!r}; use train, g1, g2, vtune, variation, flat or still")
     return specs
 
 

@@ -203,6 +203,10 @@ VARIATION_SETS: dict[str, dict[str, Any]] = {
         "distractor_speed_mps": Uniform(0.6, 1.0), "distractor_gap_m": _GAP,
         "distractor_contrast": Uniform(0.15, 0.30),
     },
+    "flat": {  # held out: drawn by the independent flat renderer (core/synth/flat.py), no knob of scene.py
+        "renderer": "flat", "noise_sigma": Uniform(2.0, 4.0), "jpeg_quality": Integers(50, 80),
+        "elbow_counter": Uniform(0.5, 1.5),
+    },
     "still": {
         "room_depth_m": Uniform(2.6, 4.0), "clutter_style": OneOf(("a", "b")), "clutter": Uniform(0.4, 1.0),
         "subpixel": OneOf((True, False)), "noise_sigma": Uniform(2.0, 6.0), "jpeg_quality": Integers(30, 80),
