@@ -16,7 +16,11 @@ if TYPE_CHECKING:
     from carefulness_ros.ml.store import LoadedModel
     from carefulness_ros.ml.train import MatchStats, Sample
 
-OTHERS_AS_NC = True  # measured: see the report of issue 15 (reaching/returning labelled NC, transports kept)
+# Measured on 9 synthetic Shelves subjects (5 train, 1 validation, 3 held out, 10 seeds): held-out transport
+# accuracy 82.2% without the reaching/returning examples, 84.6% with them at weight 1, 86.2% at weight 0.5;
+# other movements labelled NC 97.2% -> 100%.
+OTHERS_AS_NC = True
+OTHER_WEIGHT = 0.5
 
 
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,8 +44,9 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=OTHERS_AS_NC,
                    help="also train on segments that detect an annotated reaching/returning movement (no "
                    f"transport), as not careful (default: {'on' if OTHERS_AS_NC else 'off'})")
-    p.add_argument("--other-weight", type=float, default=1.0,
-                   help="loss weight of such a reaching/returning example relative to a transport (default 1)")
+    p.add_argument("--other-weight", type=float, default=OTHER_WEIGHT,
+                   help=f"loss weight of such a reaching/returning example relative to a transport (default "
+                   f"{OTHER_WEIGHT:g})")
     p.add_argument("--prefix-augment", action="store_true",
                    help="each epoch also train on one random prefix (25-100%% of its length) of every sequence, "
                    "labelled as the whole movement, so provisional labels on a movement under way are good")

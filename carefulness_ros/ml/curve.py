@@ -60,7 +60,8 @@ def learning_curve(pool: Sequence[Sample], test: Sequence[Sample], sizes: Sequen
                     if r["subjects"] == n and r["start"] == name and r["accuracy"] is not None]
             summary.append({"subjects": n, "start": name, "draws": len(accs),
                             "mean_accuracy": round(sum(accs) / len(accs), 4) if accs else None,
-                            "min_accuracy": min(accs, default=None), "max_accuracy": max(accs, default=None)})
+                            "min_accuracy": round(min(accs), 4) if accs else None,
+                            "max_accuracy": round(max(accs), 4) if accs else None})
     return {"test_subjects": sorted({s.subject for s in test}), "test_transports": sum(s.is_transport for s in test),
             "pool_subjects": subjects, "init": None if init is None else {"name": init.name, "sha256": init.sha256},
             "summary": summary, "runs": rows}

@@ -37,7 +37,7 @@ class TrainConfig:
     split: str = "subject"  # subject: held-out people; random: stratified 72/8/20 over sequences
     train_fraction: float = 0.72
     val_fraction: float = 0.08
-    other_weight: float = 1.0  # loss weight of a reaching/returning (NC) example relative to a transport
+    other_weight: float = 0.5  # loss weight of a reaching/returning (NC) example relative to a transport
     prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
     prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
     calibrate: bool = True  # fit a temperature on the validation transports
