@@ -21,6 +21,9 @@ if TYPE_CHECKING:
 # other movements labelled NC 97.2% -> 100%.
 OTHERS_AS_NC = True
 OTHER_WEIGHT = 0.5
+# With --prefix-augment (same data, 5 seeds): final-label accuracy 86.2% -> 84.6% at prefix weight 0.5
+# (83.1% at 1), accuracy with half of each movement seen 50.0% -> 71.7%.
+PREFIX_WEIGHT = 0.5
 
 
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,6 +53,8 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prefix-augment", action="store_true",
                    help="each epoch also train on one random prefix (25-100%% of its length) of every sequence, "
                    "labelled as the whole movement, so provisional labels on a movement under way are good")
+    p.add_argument("--prefix-weight", type=float, default=PREFIX_WEIGHT,
+                   help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
     p.add_argument("--no-calibration", action="store_true",
@@ -107,6 +112,8 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
         raise UserError("--learning-rate must be positive")
     if not args.other_weight > 0:
         raise UserError("--other-weight must be positive")
+    if not args.prefix_weight > 0:
+        raise UserError("--prefix-weight must be positive")
     bags = find_bags(args.inputs)
     if args.annotations and len(args.annotations) != len(bags):
         raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
@@ -160,6 +167,7 @@ def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
 
     train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=split, learning_rate=args.learning_rate,
                                other_weight=args.other_weight, prefix_augment=args.prefix_augment,
+                               prefix_weight=args.prefix_weight,
                                calibrate=not args.no_calibration)
     model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
     return train_config, model_config

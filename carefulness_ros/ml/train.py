@@ -40,6 +40,7 @@ class TrainConfig:
     other_weight: float = 0.5  # loss weight of a reaching/returning (NC) example relative to a transport
     prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
     prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
+    prefix_weight: float = 0.5  # loss weight of a prefix example relative to its whole sequence
     calibrate: bool = True  # fit a temperature on the validation transports
 
 
@@ -51,6 +52,7 @@ class Sample:
     scenario: str
     bag: str
     kind: str = "transport"  # or the kind of the annotated movement it covers (reach, return, other): an NC example
+    is_prefix: bool = False  # the first part of a movement, labelled as the whole (prefix augmentation)
 
     @property
     def is_transport(self) -> bool:
@@ -160,15 +162,15 @@ def _inputs(batch: Sequence[Sample], norm: Normalization) -> tuple[torch.Tensor,
 
 def _weights(batch: Sequence[Sample], config: TrainConfig) -> torch.Tensor | None:
     """Per-example loss weights, or None when all are 1 (then the loss is the paper's plain mean)."""
-    if config.other_weight == 1.0 or all(s.is_transport for s in batch):
-        return None
-    return torch.tensor([1.0 if s.is_transport else config.other_weight for s in batch])
+    weights = [(1.0 if s.is_transport else config.other_weight) * (config.prefix_weight if s.is_prefix else 1.0)
+               for s in batch]
+    return None if all(w == 1.0 for w in weights) else torch.tensor(weights)
 
 
 def prefix(sample: Sample, fraction: float) -> Sample:
     """The first `fraction` of a sequence (at least 2 samples), labelled as the whole movement."""
     n = len(sample.speeds)
-    return replace(sample, speeds=sample.speeds[:min(n, max(2, math.ceil(fraction * n)))])
+    return replace(sample, speeds=sample.speeds[:min(n, max(2, math.ceil(fraction * n)))], is_prefix=True)
 
 
 @dataclass

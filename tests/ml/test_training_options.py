@@ -201,3 +201,14 @@ def test_train_refuses_a_broken_init_model_in_one_line(tmp_path: Path) -> None:
     assert r.returncode == 1, r.stderr
     assert "--init" in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "m.json").exists()
+
+
+def test_loss_weights_of_other_and_prefix_examples() -> None:
+    from carefulness_ros.ml.train import _weights
+
+    s = Sample(np.arange(10, dtype=np.float32), "C", "s", "shelves", "b")
+    reach = Sample(np.arange(10, dtype=np.float32), "NC", "s", "shelves", "b", "reach")
+    config = TrainConfig(other_weight=0.5, prefix_weight=0.25)
+    assert _weights([s, s], config) is None  # plain transports: the paper's unweighted mean
+    w = _weights([s, reach, prefix(s, 0.5), prefix(reach, 0.5)], config)
+    assert w is not None and w.tolist() == [1.0, 0.5, 0.25, 0.125]
