@@ -44,6 +44,9 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", type=Path, default=None, metavar="MODEL",
                    help="start from this model's weights and input normalisation (fine-tuning; its architecture "
                    "is kept and its SHA-256 recorded in the new card)")
+    p.add_argument("--refit-normalization", action="store_true",
+                   help="with --init: z-score the input with the new training data instead of the init model's "
+                   "mean and std (try it when the new camera sees people much nearer or farther)")
     p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=OTHERS_AS_NC,
                    help="also train on segments that detect an annotated reaching/returning movement (no "
                    f"transport), as not careful (default: {'on' if OTHERS_AS_NC else 'off'})")
@@ -168,6 +171,7 @@ def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
     train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=split, learning_rate=args.learning_rate,
                                other_weight=args.other_weight, prefix_augment=args.prefix_augment,
                                prefix_weight=args.prefix_weight,
+                               refit_normalization=args.refit_normalization,
                                calibrate=not args.no_calibration)
     model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
     return train_config, model_config

@@ -42,6 +42,7 @@ class TrainConfig:
     prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
     prefix_weight: float = 0.5  # loss weight of a prefix example relative to its whole sequence
     calibrate: bool = True  # fit a temperature on the validation transports
+    refit_normalization: bool = False  # with an init model: z-score with the new training data, not the model's
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,7 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     """Fit the network; the weights of the epoch with the lowest validation loss are kept.
 
     With `init`, training starts from that model's weights and normalisation (its architecture is kept;
+    `refit_normalization` z-scores with the new training data instead;
     epoch 0, the unchanged model, competes in early stopping, so fine-tuning never ends worse on validation).
     """
     config = config or TrainConfig()
@@ -210,7 +212,7 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
-    if init is None:
+    if init is None or config.refit_normalization:
         values = np.concatenate([s.speeds for s in train_set]).astype(np.float64)
         norm = Normalization(float(values.mean()), float(values.std()) or 1.0)
     else:

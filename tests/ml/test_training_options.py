@@ -16,9 +16,9 @@ from carefulness_ros.io.bags import ReadReport
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.curve import learning_curve
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
-from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig
+from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
 from carefulness_ros.ml.prefixes import prefix_accuracy, samples_at_fraction, samples_at_time
-from carefulness_ros.ml.store import load_model, save_model
+from carefulness_ros.ml.store import LoadedModel, load_model, save_model
 from carefulness_ros.ml.train import Sample, TrainConfig, collect_samples, prefix, split_samples, train
 
 S = 1_000_000_000
@@ -190,6 +190,11 @@ def test_learning_curve_trains_on_nested_subject_sets_and_tests_on_the_others() 
     assert [row["draws"] for row in curve["summary"]] == [2, 2]
     with pytest.raises(ValueError, match="pool has 4"):
         learning_curve(pool, test, sizes=(5,), progress=False)
+    torch.manual_seed(0)
+    init = LoadedModel(CarefulnessBiLSTM(ModelConfig()), Normalization(30.0, 20.0), "untrained", "ab" * 32, {})
+    with_init = learning_curve(pool, test, sizes=(1,), init=init, config=TrainConfig(epochs=3), progress=False)
+    assert [(r["subjects"], r["start"]) for r in with_init["summary"]] == [(0, "init"), (1, "scratch"), (1, "init")]
+    assert with_init["runs"][0]["train_subjects"] == [] and with_init["init"]["sha256"] == "ab" * 32
 
 
 def test_train_refuses_a_broken_init_model_in_one_line(tmp_path: Path) -> None:
