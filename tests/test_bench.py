@@ -81,3 +81,20 @@ def test_the_live_counters_cover_the_measured_window_only(monkeypatch) -> None:
     assert abs(received - published) <= 45, run.flow_counters
     assert abs(published - expected) <= 45, (published, expected)
     assert abs(len(run.velocity_stamps) - run.window_s * 15) <= 8, (len(run.velocity_stamps), run.window_s)
+
+
+def test_front_end_params_turn_the_default_graph_into_the_named_front_end() -> None:
+    import dataclasses
+
+    import yaml
+
+    from carefulness_ros.benchmark.front_ends import front_end_params
+    from carefulness_ros.core.pipeline import PipelineConfig, front_end
+
+    assert front_end_params("default") == {}
+    params = front_end_params("paper")
+    rebuilt = PipelineConfig()
+    for node, attr in (("optical_flow", "flow"), ("velocity", "region"), ("segmentation", "segmentation")):
+        values = {name.split(".", 1)[1]: yaml.safe_load(text) for name, text in params.get(node, [])}
+        rebuilt = dataclasses.replace(rebuilt, **{attr: dataclasses.replace(getattr(rebuilt, attr), **values)})
+    assert rebuilt == front_end("paper")

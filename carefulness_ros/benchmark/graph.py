@@ -44,14 +44,19 @@ class LiveRun:
 
 
 def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
-             log: Callable[[str], None] = lambda s: None) -> LiveRun:
-    """The multi-process graph on the live synthetic 30 fps stream; measured from this (separate) process."""
+             log: Callable[[str], None] = lambda s: None,
+             node_params: dict[str, list[tuple[str, str]]] | None = None) -> LiveRun:
+    """The multi-process graph on the live synthetic 30 fps stream; measured from this (separate) process.
+
+    `node_params` adds parameters per node (e.g. a named front end's, from front_end_params)."""
     from rclpy.node import Node
 
     from carefulness_ros.ros.spin import spinning
 
     params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("flow.method", flow_method)],
                                                 "camera_source": [("fps", "30.0")]}
+    for node_name, values in (node_params or {}).items():
+        params.setdefault(node_name, []).extend(values)
     if model is not None:
         params["classifier"] = [("model", str(model))]
     run = LiveRun()

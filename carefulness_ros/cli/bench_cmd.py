@@ -27,6 +27,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--soak-minutes", type=float, default=0.0,
                    help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
                    "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
+    p.add_argument("--compare-front-ends", nargs="+", default=None, metavar="NAME",
+                   help="instead of the measures: latency (--runs x --seconds) and CPU (--load-minutes) of these "
+                   "named front ends (e.g. paper default), interleaved in one run, with the ratio to the first")
     p.add_argument("--transport", action="store_true",
                    help="instead of the measures: one DDS hop per message size (camera frames, flow fields), "
                    "reliable and best effort, with Fast DDS defaults and with launch_scripts/"
@@ -59,6 +62,19 @@ def _bench(args: argparse.Namespace) -> int:
         ok = result["segments_without_label"] == result["labels_without_segment"] == 0 and \
             result["segments_with_several_labels"] == 0
         return 0 if ok else 1
+    if args.compare_front_ends:
+        from carefulness_ros.benchmark.front_ends import compare_front_ends, format_comparison
+        from carefulness_ros.core.pipeline import FRONT_ENDS
+
+        unknown = [n for n in args.compare_front_ends if n not in FRONT_ENDS]
+        if unknown:
+            raise UserError(f"unknown front end {unknown[0]!r}; use {', '.join(FRONT_ENDS)}")
+        result = compare_front_ends(args.compare_front_ends, args.runs, args.seconds, args.load_minutes,
+                                    args.model, log=lambda s: print(s, file=sys.stderr, flush=True))
+        if args.json:
+            args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(format_comparison(result))
+        return 0
     if args.transport:
         from carefulness_ros.benchmark.transport import measure_transport
 

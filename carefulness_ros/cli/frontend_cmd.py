@@ -50,9 +50,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"skipped: {line}")
     if not scores:
         raise UserError("no bag could be scored; see the lines above")
-    if not any(s.pipeline for s in scores):
-        raise UserError("the bags carry no annotated transports (MovementAnnotation topic or NAME.csv), "
-                        "so there is nothing to score against")
+    if not any(s.annotated for s in scores):
+        raise UserError("the bags carry no ground truth (a MovementAnnotation topic, or NAME.csv beside the bag; "
+                        "an empty one for a recording in which nobody moves), so there is nothing to score against")
     summary = summarize(scores, config)
     summary["front_end_name"] = args.front_end
     print(format_summary(summary, args.front_end))

@@ -45,6 +45,7 @@ class BagScore:
     false_pipeline: int
     false_ideal: int | None
     rest_s: float
+    annotated: bool  # has ground truth, even if it is "nobody moved" (a still recording's empty CSV)
 
     @property
     def name(self) -> str:
@@ -75,15 +76,16 @@ def _scale(features: BagFeatures, config: PipelineConfig) -> float:
 def score_bag(features: BagFeatures, config: PipelineConfig) -> BagScore:
     spans = [Span(s.start_ns, s.end_ns, s.speeds, s.sample_period_s) for s in features.segments]
     ann = features.annotations
+    annotated = bool(ann) or features.path.with_name(features.path.name + ".csv").is_file()
     end_ns = int(features.stamps[-1]) if len(features.stamps) else features.origin_ns
+    rest = rest_seconds(ann, features.origin_ns, end_ns) if annotated else 0.0
+    false = false_segments(spans, ann) if annotated else 0
     ideal = _ideal(features, config)
     if ideal is None:
-        return BagScore(features, match_transports(spans, ann), None, None, None, [],
-                        false_segments(spans, ann), None, rest_seconds(ann, features.origin_ns, end_ns))
+        return BagScore(features, match_transports(spans, ann), None, None, None, [], false, None, rest, annotated)
     stamps, speeds, ideal_spans = ideal
     return BagScore(features, match_transports(spans, ann), match_transports(ideal_spans, ann), stamps, speeds,
-                    ideal_spans, false_segments(spans, ann), false_segments(ideal_spans, ann),
-                    rest_seconds(ann, features.origin_ns, end_ns))
+                    ideal_spans, false, false_segments(ideal_spans, ann) if annotated else None, rest, annotated)
 
 
 def _pct(values: Sequence[float], q: float) -> float | None:

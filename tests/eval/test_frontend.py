@@ -56,5 +56,5 @@ def test_a_bag_without_annotations_is_one_clear_line(tmp_path: Path) -> None:
                                                            15.0)])
     result = cli("frontend", str(bag), "--workers", "1")
     assert result.returncode == 1
-    assert "no annotated transports" in result.stderr
+    assert "no ground truth" in result.stderr
     assert "Traceback" not in result.stderr

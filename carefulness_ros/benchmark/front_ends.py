@@ -1,0 +1,81 @@
+"""Two named front ends measured in the same run, interleaved, so the machine's hour affects both alike."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from carefulness_ros.benchmark.graph import live_run
+from carefulness_ros.benchmark.stats import median_or_none
+from carefulness_ros.core.pipeline import PipelineConfig, front_end
+
+# which node declares which part of the pipeline's configuration, under which prefix
+_NODES = (("optical_flow", "flow", "flow"), ("velocity", "region", "region"),
+          ("segmentation", "segmentation", "segmentation"))
+
+
+def _text(value: Any) -> str:
+    return ("true" if value else "false") if isinstance(value, bool) else str(value)
+
+
+def front_end_params(name: str) -> dict[str, list[tuple[str, str]]]:
+    """The node parameters that turn the default graph into the named front end."""
+    chosen, default = front_end(name), PipelineConfig()
+    params: dict[str, list[tuple[str, str]]] = {}
+    for node, attr, prefix in _NODES:
+        a, b = getattr(chosen, attr), getattr(default, attr)
+        for f in dataclasses.fields(a):
+            if getattr(a, f.name) != getattr(b, f.name):
+                params.setdefault(node, []).append((f"{prefix}.{f.name}", _text(getattr(a, f.name))))
+    return params
+
+
+def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_minutes: float, model: Path | None,
+                       log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Latency runs and one load run per front end, alternating between them."""
+    out: dict[str, Any] = {name: {"run_medians": [], "cpu_of_one_core_pipeline": None, "cpu_by_node": {}}
+                           for name in names}
+    for i in range(runs):
+        for name in names:
+            log(f"latency run {i + 1}/{runs}, front end {name}: {seconds:.0f} s ...")
+            r = live_run(seconds, model, node_params=front_end_params(name))
+            if r.latencies_ms:
+                out[name]["run_medians"].append(statistics.median(r.latencies_ms))
+            if load_minutes <= 0:
+                _keep_cpu(out[name], r, seconds)
+    if load_minutes > 0:
+        for name in names:
+            log(f"load run, front end {name}: {load_minutes:.1f} min ...")
+            _keep_cpu(out[name], live_run(load_minutes * 60, model, node_params=front_end_params(name)),
+                      load_minutes * 60)
+    for name in names:
+        out[name]["latency_median_ms"] = median_or_none(out[name]["run_medians"])
+    return out
+
+
+def _keep_cpu(into: dict[str, Any], run: Any, seconds: float) -> None:
+    into["cpu_of_one_core_pipeline"] = run.cpu_fraction
+    into["cpu_by_node"] = run.cpu_by_node
+    into["seconds"] = seconds
+
+
+def format_comparison(result: dict[str, Any]) -> str:
+    names = list(result)
+    base = result[names[0]]
+    lines = ["front end   latency median [ms] (runs)                 CPU of one core, pipeline (by node)"]
+    for name in names:
+        r = result[name]
+        lat, cpu = r["latency_median_ms"], r["cpu_of_one_core_pipeline"]
+        ratio = ""
+        if name != names[0] and lat and base["latency_median_ms"]:
+            ratio = f"  x{lat / base['latency_median_ms']:.2f}, {lat - base['latency_median_ms']:+.1f} ms"
+        runs = ", ".join(f"{x:.1f}" for x in r["run_medians"])
+        cpu_text = "-" if cpu is None else f"{100 * cpu:.0f}%"
+        if cpu is not None and name != names[0] and base["cpu_of_one_core_pipeline"]:
+            cpu_text += f" (x{cpu / base['cpu_of_one_core_pipeline']:.2f})"
+        nodes = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["cpu_by_node"].items())
+        lines.append(f"{name:<10}  {('-' if lat is None else f'{lat:.1f}')} ({runs}){ratio}   {cpu_text} ({nodes})")
+    return "\n".join(lines)
