@@ -28,6 +28,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
     p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
+    p.add_argument("--front-end", choices=("default", "paper"), default=None,
+                   help="named front-end configuration (default: the one the model was trained on; offline only, "
+                   "--through-ros runs the nodes with their own parameters)")
     p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
                    help="optical flow to compute; use the method the model was trained on (default: %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
@@ -65,8 +68,7 @@ def _finite(obj: Any) -> Any:
 def run_evaluate(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.core.flow import FlowConfig
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.pipeline import front_end
     from carefulness_ros.eval.offline import BagOutcome, evaluate_offline, provisional_json
     from carefulness_ros.eval.results import build_results, score_bag
     from carefulness_ros.eval.table import format_table
@@ -97,6 +99,14 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(f"carefulness evaluate: warning: the model was trained on {trained_on} flow, evaluating with "
               f"{args.flow_method}; expect poor labels (train one with --flow-method {args.flow_method})",
               file=sys.stderr)
+    # offline, the front end the model was trained on unless --front-end says otherwise; through ROS, the nodes'
+    front_end_name = "default" if args.through_ros else (args.front_end or classifier.model.front_end)
+    if args.through_ros and args.front_end not in (None, "default"):
+        raise UserError("--through-ros runs the nodes with their own parameters (the default front end); evaluate "
+                        f"--front-end {args.front_end} offline, or run the nodes with a parameter file")
+    if front_end_name != classifier.model.front_end:
+        print(f"carefulness evaluate: warning: the model was trained on the {classifier.model.front_end} front end, "
+              f"evaluating with {front_end_name}; expect poor labels", file=sys.stderr)
     interrupted = False
     outcomes: list[BagOutcome] = []
     try:
@@ -111,7 +121,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 except BagError as err:
                     outcomes.append(BagOutcome(bag, error=str(err), partial=True))
         else:
-            config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
+            config = front_end(front_end_name, args.flow_method)
             outcomes = evaluate_offline(bags, classifier, config, args.image_topic, args.annotations, args.workers)
     except KeyboardInterrupt as stop:
         interrupted = True

@@ -35,6 +35,9 @@ def _add_data_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
     p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
                    help="optical flow the model is trained on; run and evaluate it with the same method")
+    p.add_argument("--front-end", choices=("default", "paper"), default="default",
+                   help="named front-end configuration the V(t) features come from; recorded in the model card "
+                   "(default: %(default)s; paper: the paper's fixed thresholds and signed mean)")
 
 
 def _add_training_arguments(p: argparse.ArgumentParser) -> None:
@@ -97,10 +100,9 @@ def add_parser(sub: Any) -> None:
 
 
 def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
-    from carefulness_ros.core.flow import FlowConfig
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.pipeline import front_end
 
-    return PipelineConfig(flow=FlowConfig(method=args.flow_method))
+    return front_end(args.front_end, args.flow_method)
 
 
 def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
@@ -215,7 +217,8 @@ def run(args: argparse.Namespace) -> int:
                      "epochs_run": len(result.history)},
         "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(args.init)},
         "calibration": result.calibration,
-        "features": {"flow_method": args.flow_method, "feature_rate_hz": _pipeline_config(args).flow.feature_rate_hz,
+        "features": {"flow_method": args.flow_method, "front_end": args.front_end,
+                     "feature_rate_hz": _pipeline_config(args).flow.feature_rate_hz,
                      "image_size": [_pipeline_config(args).flow.width, _pipeline_config(args).flow.height]},
         "metrics": {"test": test, "final_epoch": result.history[-1] if result.history else {}},
         "command": "carefulness train " + " ".join(sys.argv[2:]),

@@ -57,7 +57,7 @@ class FlowConfig:
     brightness_compensation: bool = field(True, "Scale the earlier frame of each pair to the later one's mean "
                                           "brightness before flow (exposure and white-balance flicker, lighting "
                                           "drift); false is the paper's front end")
-    change_gate: float = field(4.0, "Keep flow only where the smoothed frame difference exceeds this many robust "
+    change_gate: float = field(8.0, "Keep flow only where the smoothed frame difference exceeds this many robust "
                                "noise deviations of it (silences flow that no intensity change supports: noise "
                                "along still straight edges, compression); 0 disables (the paper's front end)",
                                0.0, 50.0)

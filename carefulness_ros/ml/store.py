@@ -39,6 +39,11 @@ class LoadedModel:
         """The optical-flow method its training features were computed with (cards before DIS: farneback)."""
         return str(self.card.get("features", {}).get("flow_method", "farneback"))
 
+    @property
+    def front_end(self) -> str:
+        """The named front end its training features came from (cards before the change gate: paper)."""
+        return str(self.card.get("features", {}).get("front_end", "paper"))
+
 
 def paths_for(path: Path) -> tuple[Path, Path]:
     """(weights, card) for a model given as NAME, NAME.safetensors or NAME.json."""
