@@ -74,5 +74,6 @@ def random_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("models") / "untrained"
-    save_model(path, CarefulnessBiLSTM(ModelConfig()), Normalization(30.0, 20.0), {"description": "untrained"})
+    save_model(path, CarefulnessBiLSTM(ModelConfig()), Normalization(30.0, 20.0),
+               {"description": "untrained", "features": {"front_end": "default"}})
     return path
