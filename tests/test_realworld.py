@@ -23,10 +23,9 @@ def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path) -> 
     import_video(realworld("bottle-detection.mp4"), bag, progress=False)
     f = extract(bag, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
-    assert len(spans) >= 5, spans
-    assert all(_inside_motion(a, b) for a, b in spans), spans
-    detected = sum(any(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING)
-    assert detected >= 6, spans
+    assert all(_inside_motion(a, b) for a, b in spans), spans  # none in the still periods
+    # exactly one segment for each arm movement
+    assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans
 
 
 def test_bottle_clip_evaluates_without_error(tmp_path: Path, random_model: Path) -> None:
