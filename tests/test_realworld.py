@@ -9,8 +9,9 @@ from carefulness_ros.io.extract import extract
 from carefulness_ros.io.video import import_video
 from tests.conftest import cli, realworld
 
-# When the arm is in the scene and moving, read off the clip frame by frame (seconds from the first frame).
-BOTTLE_MOVING = [(5.8, 7.4), (11.2, 13.5), (15.8, 18.1), (21.9, 24.5), (27.2, 29.1), (30.8, 32.2), (34.5, 37.1)]
+# When the arm is in the scene and moving, read off the clip frame by frame (seconds from the first frame;
+# the fourth movement ends at 24.7 s: the forearm is still leaving the top left corner at 24.6 s).
+BOTTLE_MOVING = [(5.8, 7.4), (11.2, 13.5), (15.8, 18.1), (21.9, 24.7), (27.2, 29.1), (30.8, 32.2), (34.5, 37.1)]
 TOLERANCE_S = 0.4
 
 

@@ -75,13 +75,18 @@ class VelocityStage:
         k = self.config.opening_kernel
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)) if k > 1 else None
         self._was_moving = False
+        self._squared: np.ndarray = np.zeros((0, 0), np.float32)
 
     def moving_region(self, flow: np.ndarray, threshold: float | None = None) -> np.ndarray:
         """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
         c = self.config
         flow = to_float32(flow)  # no copy when update() already converted it
-        magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])
-        mask: np.ndarray = (magnitude > (c.magnitude_threshold if threshold is None else threshold)).view(np.uint8)
+        # squared magnitudes in numpy: exactly rounded elementwise, so the same field gives the same bits
+        # wherever its memory lies (OpenCV's magnitude differs by an ulp between its vector and scalar paths)
+        u, v = flow[..., 0], flow[..., 1]
+        squared = self._squared = u * u + v * v  # kept for _region_speed
+        limit = c.magnitude_threshold if threshold is None else threshold
+        mask: np.ndarray = (squared > np.float32(limit) * np.float32(limit)).view(np.uint8)
         if self._kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
         if c.min_component_area > 1 and mask.any():
@@ -120,9 +125,9 @@ class VelocityStage:
         if c.region_speed == "absolute":
             au, av = cv2.mean(np.abs(flow), mask=mask)[:2]
             return math.hypot(au, av)
-        magnitude = cv2.magnitude(flow[..., 0], flow[..., 1])[mask.view(bool)]
-        k = min(len(magnitude) - 1, int(c.speed_quantile * (len(magnitude) - 1) + 0.5))
-        return float(np.partition(magnitude, k)[k])
+        squared = self._squared[mask.view(bool)]  # from moving_region
+        k = min(len(squared) - 1, int(c.speed_quantile * (len(squared) - 1) + 0.5))
+        return math.sqrt(float(np.partition(squared, k)[k]))
 
     def reset(self) -> None:
         """Forget whether the previous sample was moving."""

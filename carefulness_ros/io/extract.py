@@ -23,7 +23,9 @@ from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames,
 from carefulness_ros.io.errors import BagError, ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
-CACHE_VERSION = "6"  # 4: flow rounded to float16 by the stage; 5: frames timed by io.bags.FrameClock; 6: change gate
+# 4: flow rounded to float16 by the stage; 5: frames timed by io.bags.FrameClock; 6: change gate;
+# 7: exact squared magnitudes in the region
+CACHE_VERSION = "7"
 
 
 @dataclass
