@@ -26,6 +26,7 @@ from carefulness_ros.core.frontend_score import (
     speed_agreement,
 )
 from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.synth.scene import WIDTH
 from carefulness_ros.core.synth.truth import segments_of
 from carefulness_ros.io.errors import IoError
 from carefulness_ros.io.extract import BagFeatures, extract_many
@@ -59,7 +60,7 @@ def _ideal(features: BagFeatures, config: PipelineConfig) -> tuple[np.ndarray, n
     track = read_truth(path, features.origin_ns)
     stamps, speeds = track.image_speed(config.flow.feature_rate_hz)
     # the pipeline resizes every frame to the flow size: the truth is scaled the same way
-    speeds = speeds * _scale(features, config)
+    speeds = speeds * _scale(config)
     seg = config.segmentation
     spans = []
     for s0, s1 in segments_of(stamps, speeds, seg.tau, seg.min_duration_s, seg.max_gap_s):
@@ -68,9 +69,9 @@ def _ideal(features: BagFeatures, config: PipelineConfig) -> tuple[np.ndarray, n
     return stamps, speeds, spans
 
 
-def _scale(features: BagFeatures, config: PipelineConfig) -> float:
-    width = int(features.counters.get("image_width", 0))
-    return config.flow.width / width if width > 0 else 1.0
+def _scale(config: PipelineConfig) -> float:
+    """Truth pixels (of the rendered WIDTH-wide frame, io.truth) to the flow stage's pixels."""
+    return config.flow.width / WIDTH
 
 
 def score_bag(features: BagFeatures, config: PipelineConfig) -> BagScore:

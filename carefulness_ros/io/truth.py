@@ -1,4 +1,8 @@
-"""Front-end ground truth beside a bag: `NAME.truth.csv`, the drawn hand's image position per camera frame."""
+"""Front-end ground truth beside a bag: `NAME.truth.csv`, the drawn hand's image position per camera frame.
+
+Positions are pixels of the rendered frame (core.synth.scene.WIDTH x HEIGHT, 320 x 240, y down), as both
+synthetic renderers draw it; the scorer scales them to the flow stage's size.
+"""
 
 from __future__ import annotations
 
