@@ -209,7 +209,7 @@ def run_replay(args: argparse.Namespace) -> int:
         player.destroy_node()
         rclpy.try_shutdown()
     print(player.report.summary())
-    return 1 if player.report.error else 0
+    return 1 if player.report.partial else 0  # a damaged bag, as evaluate: what was played, and exit 1
 
 
 def run_record(args: argparse.Namespace) -> int:

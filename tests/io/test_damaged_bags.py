@@ -116,6 +116,7 @@ def test_train_and_replay_use_what_a_damaged_bag_holds(pristine, tmp_path: Path)
     assert "Traceback" not in result.stderr + result.stdout
     read, expected = frames_read(result.stdout.splitlines()[-1])
     assert 0.45 * expected <= read < expected
+    assert result.returncode == 1  # what could be played was played; the damage is the exit status, as evaluate
 
 
 def _strip_checksum(bag: Path) -> None:
