@@ -8,7 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from carefulness_ros.core.flow import NS_PER_S
+from carefulness_ros.core.flow import NS_PER_S, Decimator, FlowConfig
 
 
 class _PosedRenderer(Protocol):
@@ -43,18 +43,13 @@ class HandTrack:
 
 
 def decimate(stamps_ns: np.ndarray, rate_hz: float, tolerance: float = 0.25) -> np.ndarray:
-    """Indices of the frames a stamp-grid decimator keeps (the rule of core.flow.Decimator)."""
-    period = round(NS_PER_S / rate_hz)
-    tol = round(period * tolerance)
+    """Indices of the frames the optical-flow stage's decimator keeps (its own rule, core.flow.Decimator)."""
+    decimator = Decimator(FlowConfig(feature_rate_hz=rate_hz, decimation_tolerance=tolerance))
     keep: list[int] = []
-    tick: int | None = None
     for i, s in enumerate(int(x) for x in stamps_ns):
-        if tick is not None and s < tick - tol:
-            continue
-        keep.append(i)
-        tick = (s if tick is None else tick) + period
-        if tick <= s - tol:
-            tick = s + period
+        if decimator.accepts(s):
+            decimator.take(s)
+            keep.append(i)
     return np.asarray(keep, np.int64)
 
 
