@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
 import hashlib
+import importlib.metadata
+import importlib.util
 import json
 import os
 import time
@@ -15,6 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from carefulness_ros import __version__
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
 from carefulness_ros.core.segmentation import Segment
@@ -23,9 +28,11 @@ from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames,
 from carefulness_ros.io.errors import BagError, ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
-# 4: flow rounded to float16 by the stage; 5: frames timed by io.bags.FrameClock; 6: change gate;
-# 7: exact squared magnitudes in the region
-CACHE_VERSION = "7"
+PACKAGE = "carefulness_ros"
+# Besides the package's own code: the libraries that read the bags and compute on the frames (OpenCV's flow,
+# numpy's reductions); their versions are part of the cache key.
+LIBRARY_VERSIONS = {"numpy": lambda: np.__version__, "opencv": lambda: cv2.__version__,
+                    "rosbags": lambda: importlib.metadata.version("rosbags")}
 
 
 @dataclass
@@ -53,8 +60,81 @@ def cache_dir() -> Path:
     return Path(os.environ.get("CAREFULNESS_CACHE", Path.home() / ".cache" / "carefulness_ros" / "features"))
 
 
+def feature_sources() -> list[Path]:
+    """The source files the features are computed by: this module and every module of the package it imports,
+    transitively (imports inside functions included, type-checking-only ones not)."""
+    return list(_feature_sources())
+
+
+def _package_root() -> Path:
+    spec = importlib.util.find_spec(PACKAGE)
+    assert spec is not None and spec.origin is not None
+    return Path(spec.origin).parent
+
+
+@functools.cache
+def _feature_sources() -> tuple[Path, ...]:
+    root = _package_root()
+    seen: dict[Path, None] = {}
+    todo = [__name__]
+    while todo:
+        source = _module_file(root, todo.pop())
+        if source is None or source in seen:
+            continue
+        seen[source] = None
+        todo += _package_imports(source)
+    return tuple(sorted(seen))
+
+
+def _module_file(root: Path, module: str) -> Path | None:
+    if module != PACKAGE and not module.startswith(PACKAGE + "."):
+        return None
+    base = root.joinpath(*module.split(".")[1:])
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None  # a name imported from a module, not a module
+
+
+def _package_imports(source: Path) -> list[str]:
+    names: list[str] = []
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                for branch in child.orelse:
+                    visit(branch)
+                continue
+            if isinstance(child, ast.Import):
+                names.extend(a.name for a in child.names)
+            elif isinstance(child, ast.ImportFrom) and child.module and child.level == 0:
+                names.append(child.module)
+                names.extend(f"{child.module}.{a.name}" for a in child.names)  # `from pkg import module`
+            visit(child)
+
+    visit(ast.parse(source.read_bytes(), str(source)))
+    return names
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 over the bytes of feature_sources(), the package version and LIBRARY_VERSIONS: a change to any of
+    them gives every bag a new cache key. Computed once per process (extract_many computes it before forking)."""
+    h = hashlib.sha256()
+    root = _package_root()
+    for source in feature_sources():
+        data = source.read_bytes()
+        name = source.relative_to(root).as_posix() if source.is_relative_to(root) else source.name
+        h.update(f"{name}:{len(data)}:".encode() + data)
+    h.update(f"{PACKAGE}=={__version__}".encode())
+    for library, version in LIBRARY_VERSIONS.items():
+        h.update(f";{library}=={version()}".encode())
+    return h.hexdigest()
+
+
 def _cache_key(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None) -> str:
-    h = hashlib.sha256(CACHE_VERSION.encode())
+    """The bag's files (names, sizes, mtimes), the configuration, the topic, the annotations and the code."""
+    h = hashlib.sha256(code_fingerprint().encode())
     files = sorted(path.rglob("*")) if path.is_dir() else [path]
     for f in files:
         if f.is_file():
@@ -224,6 +304,8 @@ def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: 
     from tqdm import tqdm
 
     config = config or PipelineConfig()
+    if use_cache:
+        code_fingerprint()  # of the code this process runs, before the workers fork
     if annotations and len(annotations) != len(bags):
         raise BagError(f"{len(annotations)} annotation files for {len(bags)} bags; give one CSV per bag, in order")
     jobs = [(b, config, topic, annotations[i] if annotations else None, use_cache) for i, b in enumerate(bags)]
