@@ -1,0 +1,112 @@
+"""A ROS 2 parameter file read into the front end's PipelineConfig (tests/ros/test_params_file_nodes.py checks
+the same files against the nodes themselves)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from carefulness_ros.core.pipeline import PipelineConfig, front_end
+from carefulness_ros.io.params_file import (
+    STAGES,
+    ParamsFileError,
+    config_from_dict,
+    config_to_dict,
+    differences,
+    read_pipeline_config,
+)
+
+
+def _file(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "params.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_file_overrides_the_base_front_end(tmp_path: Path) -> None:
+    path = _file(tmp_path, """
+/**:
+  ros__parameters:
+    segmentation.tau: 7.5
+velocity:
+  ros__parameters:
+    region: {magnitude_threshold: 25.0}
+optical_flow:
+  ros__parameters: {flow.method: dis, image_transport: compressed}
+classifier:
+  ros__parameters: {model: models/elsewhere}
+""")
+    config = read_pipeline_config(path, base=front_end("paper"))
+    assert differences(front_end("paper"), config) == [("flow.method", "farneback", "dis"),
+                                                       ("region.magnitude_threshold", 20.0, 25.0),
+                                                       ("segmentation.tau", 5.25, 7.5)]
+    assert read_pipeline_config(path).region.release_threshold == PipelineConfig().region.release_threshold
+
+
+def test_every_field_of_every_stage_is_a_parameter(tmp_path: Path) -> None:
+    """Generic over the dataclasses: a file setting every field to its default changes nothing."""
+    lines = []
+    for node, stages in STAGES.items():
+        lines += [f"{node}:", "  ros__parameters:"]
+        for prefix, config_type in stages:
+            defaults = config_type()
+            for f in dataclasses.fields(defaults):
+                value = getattr(defaults, f.name)
+                text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+                lines.append(f"    {prefix}.{f.name}: {text}")
+    assert read_pipeline_config(_file(tmp_path, "\n".join(lines) + "\n")) == PipelineConfig()
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("velocity:\n  ros__parameters:\n    region.magnitude_treshold: 9.0\n",
+     "region.magnitude_treshold is not a parameter of velocity; did you mean region.magnitude_threshold?"),
+    ("/**:\n  ros__parameters:\n    flow.speed: 9.0\n", "flow.speed is not a parameter of any node of the graph"),
+    ("velocty:\n  ros__parameters:\n    region.magnitude_threshold: 9.0\n", "'velocty' names no node of the graph"),
+    ("velocity:\n  ros__parameters:\n    region.magnitude_threshold: 9\n",
+     "velocity's region.magnitude_threshold must be a floating-point number, not 9 (write 9.0"),
+    ("velocity:\n  ros__parameters:\n    region.min_component_area: big\n",
+     "velocity's region.min_component_area must be an integer, not 'big'"),
+    ("optical_flow:\n  ros__parameters:\n    flow.brightness_compensation: 1\n",
+     "flow.brightness_compensation must be a boolean"),
+    ("velocity:\n  ros__parameters:\n    region.magnitude_threshold: -1.0\n",
+     "region.magnitude_threshold=-1.0 is below its minimum"),
+    ("optical_flow:\n  ros__parameters:\n    flow.method: lucas\n", "flow.method='lucas' is not one of farneback, dis"),
+    ("velocity:\n  ros__parameters:\n    region.release_threshold: 9.0\n",
+     "region.release_threshold=9.0 must not exceed magnitude_threshold=6.0"),
+    ("velocity:\n  ros__parameters: [1, 2]\n", "ros__parameters must be a mapping"),
+    ("velocity:\n  ros__parameters:\n    region.magnitude_threshold: [1.0\n", "not valid YAML at line"),
+    ("", "holds no node entries"),
+    ("ros__parameters: {segmentation.tau: 6.0}\n", "must sit under a node name"),
+])
+def test_a_bad_file_is_one_sentence_naming_the_file_and_the_parameter(tmp_path: Path, text: str, says: str) -> None:
+    path = _file(tmp_path, text)
+    with pytest.raises(ParamsFileError) as err:
+        read_pipeline_config(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: ") and says in message and "\n" not in message
+
+
+def test_a_missing_file_is_named(tmp_path: Path) -> None:
+    with pytest.raises(ParamsFileError, match=r"nope\.yaml: no such parameter file"):
+        read_pipeline_config(tmp_path / "nope.yaml")
+
+
+def test_an_entry_for_another_namespace_is_left_to_that_graph(tmp_path: Path) -> None:
+    path = _file(tmp_path, "/robot2/velocity:\n  ros__parameters:\n    region.magnitude_threshold: 9.0\n")
+    assert read_pipeline_config(path, namespace="/robot1") == PipelineConfig()
+    assert read_pipeline_config(path, namespace="/robot2").region.magnitude_threshold == 9.0
+    assert read_pipeline_config(path).region.magnitude_threshold == 9.0  # offline: any namespace
+
+
+def test_the_card_dict_round_trips_and_tolerates_other_versions() -> None:
+    paper = front_end("paper", "dis")
+    assert config_from_dict(config_to_dict(paper), PipelineConfig()) == paper
+    data = config_to_dict(paper)
+    data["region"]["a_field_since_removed"] = 1.0
+    del data["flow"]["change_gate"]  # a field the card's version did not have keeps the base's value
+    assert config_from_dict(data, paper) == paper
+    data["region"]["magnitude_threshold"] = -5.0
+    with pytest.raises(ValueError, match=r"region\.magnitude_threshold"):
+        config_from_dict(data, paper)
