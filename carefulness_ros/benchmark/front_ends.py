@@ -21,9 +21,14 @@ def _text(value: Any) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else str(value)
 
 
-def front_end_params(name: str) -> dict[str, list[tuple[str, str]]]:
-    """The node parameters that turn the default graph into the named front end."""
+def front_end_params(name: str, params_file: Path | None = None) -> dict[str, list[tuple[str, str]]]:
+    """The node parameters that turn the default graph into the named front end (with `params_file` over it, the
+    file's parameters winning; the file itself goes to the nodes too)."""
+    from carefulness_ros.io.params_file import read_pipeline_config
+
     chosen, default = front_end(name), PipelineConfig()
+    if params_file is not None:
+        chosen = read_pipeline_config(params_file, chosen, "")
     params: dict[str, list[tuple[str, str]]] = {}
     for node, attr, prefix in _NODES:
         a, b = getattr(chosen, attr), getattr(default, attr)
@@ -34,14 +39,16 @@ def front_end_params(name: str) -> dict[str, list[tuple[str, str]]]:
 
 
 def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_minutes: float, model: Path | None,
-                       log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Latency runs and one load run per front end, alternating between them."""
+                       log: Callable[[str], None] = print, params_file: Path | None = None) -> dict[str, Any]:
+    """Latency runs and one load run per front end, alternating between them (each with `params_file` over it)."""
+    params = {name: front_end_params(name, params_file) for name in names}
+    method = {name: dict(params[name].get("optical_flow", [])).get("flow.method", "farneback") for name in names}
     out: dict[str, Any] = {name: {"run_medians": [], "cpu_of_one_core_pipeline": None, "cpu_by_node": {}}
                            for name in names}
     for i in range(runs):
         for name in names:
             log(f"latency run {i + 1}/{runs}, front end {name}: {seconds:.0f} s ...")
-            r = live_run(seconds, model, node_params=front_end_params(name))
+            r = live_run(seconds, model, method[name], node_params=params[name], params_file=params_file)
             if r.latencies_ms:
                 out[name]["run_medians"].append(statistics.median(r.latencies_ms))
             if load_minutes <= 0:
@@ -49,8 +56,8 @@ def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_min
     if load_minutes > 0:
         for name in names:
             log(f"load run, front end {name}: {load_minutes:.1f} min ...")
-            _keep_cpu(out[name], live_run(load_minutes * 60, model, node_params=front_end_params(name)),
-                      load_minutes * 60)
+            _keep_cpu(out[name], live_run(load_minutes * 60, model, method[name], node_params=params[name],
+                                          params_file=params_file), load_minutes * 60)
     for name in names:
         out[name]["latency_median_ms"] = median_or_none(out[name]["run_medians"])
     return out

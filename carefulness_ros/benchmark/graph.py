@@ -45,10 +45,12 @@ class LiveRun:
 
 def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
              log: Callable[[str], None] = lambda s: None,
-             node_params: dict[str, list[tuple[str, str]]] | None = None) -> LiveRun:
+             node_params: dict[str, list[tuple[str, str]]] | None = None,
+             params_file: Path | None = None) -> LiveRun:
     """The multi-process graph on the live synthetic 30 fps stream; measured from this (separate) process.
 
-    `node_params` adds parameters per node (e.g. a named front end's, from front_end_params)."""
+    `params_file` goes to every node, as `carefulness run --params` gives it; `node_params` (e.g. a named front
+    end's, from front_end_params) and `flow_method` override it."""
     from rclpy.node import Node
 
     from carefulness_ros.ros.spin import spinning
@@ -61,12 +63,12 @@ def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
         params["classifier"] = [("model", str(model))]
     run = LiveRun()
     with spinning(lambda context: Node("carefulness_bench", context=context), ["bench"]) as node:
-        _live_run(node, run, seconds, params, log)
+        _live_run(node, run, seconds, params, log, params_file)
     return run
 
 
 def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tuple[str, str]]],
-              log: Callable[[str], None]) -> None:
+              log: Callable[[str], None], params_file: Path | None = None) -> None:
     from carefulness_msgs.msg import CarefulnessLabel, MotionSegment, TangentialVelocity
 
     from carefulness_ros.io.images import stamp_ns
@@ -101,7 +103,8 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
     from diagnostic_msgs.msg import DiagnosticArray
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
-    launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params), log=log)
+    launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params,
+                                     params_file=str(params_file) if params_file else None), log=log)
     t0 = time.monotonic()
     launcher.start()
     topics = ("camera/image_raw", "carefulness/flow", "carefulness/velocity", "carefulness/segments")
@@ -151,7 +154,8 @@ def lost_samples(stamps: list[int], rate_hz: float = 15.0) -> int:
     return int(sum(max(0, round(x * rate_hz) - 1) for x in d if x > 1.5 / rate_hz))
 
 
-def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str], None] = print) -> dict[str, Any]:
+def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str], None] = print,
+         params_file: Path | None = None) -> dict[str, Any]:
     """Live 30 fps input for `minutes` with injected faults; every segment must get exactly one label.
 
     Faults: 2 % of frames dropped at random, a 1.5 s camera gap, a backwards stamp jump of 5 s (a looping
@@ -163,7 +167,8 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
     from carefulness_ros.ros.spin import spinning
 
     params = {"classifier": [("model", str(model))]} if model else {}
-    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), log=lambda s: None)
+    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params,
+                                     params_file=str(params_file) if params_file else None), log=lambda s: None)
     with spinning(lambda context: Node("carefulness_soak", context=context), ["soak"]) as node:
         counts = _soak(node, launcher, minutes, seed)
     restarts = {p.name: p.restarts for p in launcher.processes}

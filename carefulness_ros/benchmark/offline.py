@@ -4,18 +4,23 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from carefulness_ros.core.pipeline import PipelineConfig
 
-def offline_throughput(bags: list[Path], workers: int, method: str = "farneback") -> dict[str, float]:
-    """Real-time factor of the offline stages on `bags` and the share of time inside the flow call."""
+
+def offline_throughput(bags: list[Path], workers: int, method: str = "farneback",
+                       config: PipelineConfig | None = None) -> dict[str, float]:
+    """Real-time factor of the offline stages (`config`, default the defaults, with `method` flow) on `bags` and
+    the share of time inside the flow call."""
     from concurrent.futures import ProcessPoolExecutor
 
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        parts = list(pool.map(_profile_bag, bags, [method] * len(bags)))
+        parts = list(pool.map(_profile_bag, bags, [method] * len(bags), [config] * len(bags)))
     wall = time.perf_counter() - t0
     media = sum(p["media_s"] for p in parts)
     busy = sum(p["total_s"] for p in parts)
@@ -25,11 +30,12 @@ def offline_throughput(bags: list[Path], workers: int, method: str = "farneback"
             "read_share": sum(p["read_s"] for p in parts) / busy}
 
 
-def _profile_bag(bag: Path, method: str) -> dict[str, float]:
+def _profile_bag(bag: Path, method: str, config: PipelineConfig | None = None) -> dict[str, float]:
+    import dataclasses
+
     import cv2
 
     from carefulness_ros.core import flow as flow_module
-    from carefulness_ros.core.flow import FlowConfig
     from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
     from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader
     from carefulness_ros.io.images import message_to_gray
@@ -48,7 +54,8 @@ def _profile_bag(bag: Path, method: str) -> dict[str, float]:
     flow_module.cv2.calcOpticalFlowFarneback = timed
     try:
         t_total = time.perf_counter()
-        pipeline = FeaturePipeline(PipelineConfig(flow=FlowConfig(method=method)))
+        base = config or PipelineConfig()
+        pipeline = FeaturePipeline(dataclasses.replace(base, flow=dataclasses.replace(base.flow, method=method)))
         if method == "dis":
             dis_calc = pipeline.flow._dis.calc  # type: ignore[union-attr]
 

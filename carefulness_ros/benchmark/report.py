@@ -9,18 +9,25 @@ import statistics
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from carefulness_ros.benchmark.graph import live_run, lost_samples
 from carefulness_ros.benchmark.offline import inference_ms, offline_throughput
 from carefulness_ros.benchmark.stats import median_or_none, percentile
 
+if TYPE_CHECKING:
+    from carefulness_ros.core.pipeline import PipelineConfig
+
 
 def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], workers: int,
-              model: Path | None, out_json: Path | None, log: Callable[[str], None] = print) -> dict[str, Any]:
+              model: Path | None, out_json: Path | None, log: Callable[[str], None] = print,
+              params_file: Path | None = None, config: PipelineConfig | None = None) -> dict[str, Any]:
+    """`params_file` goes to the live graph's nodes; `config` (what the file makes of the defaults) is the
+    offline stages' front end, measured with each flow method."""
     results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    method = config.flow.method if config is not None else "farneback"
     log(f"latency: {runs} runs of {seconds:.0f} s of the live 30 fps graph ...")
-    live = [live_run(seconds, model) for _ in range(runs)]
+    live = [live_run(seconds, model, method, params_file=params_file) for _ in range(runs)]
     medians = [statistics.median(r.latencies_ms) for r in live if r.latencies_ms]
     p99s = [percentile(r.latencies_ms, 99) for r in live if r.latencies_ms]
     results["latency_ms"] = {"median_of_runs": median_or_none(medians),
@@ -33,7 +40,7 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
                                 "runs": [r.ready_s for r in live]}
     if load_minutes > 0:
         log(f"live load: {load_minutes:.0f} min at 30 fps ...")
-        load = live_run(load_minutes * 60, model)
+        load = live_run(load_minutes * 60, model, method, params_file=params_file)
         rss = {n: v for n, v in load.rss_mb.items()}
         growth = {n: (v[-1] - v[len(v) // 4]) for n, v in rss.items() if len(v) > 4}
         flow = load.flow_counters
@@ -50,8 +57,8 @@ def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], 
                                 "rss_mb_series": rss}  # per node, sampled every min(10 s, window / 20)
     if bags:
         log(f"offline: {len(bags)} bags on {workers} workers, Farneback and DIS ...")
-        results["offline"] = {"farneback": offline_throughput(bags, workers, "farneback"),
-                              "dis": offline_throughput(bags, workers, "dis")}
+        results["offline"] = {"farneback": offline_throughput(bags, workers, "farneback", config),
+                              "dis": offline_throughput(bags, workers, "dis", config)}
     med, p99 = inference_ms(model)
     results["inference_ms"] = {"median": med, "p99": p99}
     if out_json:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from carefulness_ros.cli.errors import UserError
+from carefulness_ros.cli.front_end_args import add_params_argument
 
 
 def add_parser(sub: Any) -> None:
@@ -24,6 +25,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--model", type=Path, default=None,
                    help="model path prefix for the classifier (default: the shipped Farneback model)")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="also write the results as JSON")
+    add_params_argument(p, "are given to the graph's nodes as 'run' gives them (with --compare-front-ends: over "
+                        "each named front end), and are the offline throughput's front end")
     p.add_argument("--soak-minutes", type=float, default=0.0,
                    help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
                    "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
@@ -48,15 +51,18 @@ def run_bench_cmd(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     from carefulness_ros.benchmark.report import format_bench, run_bench
+    from carefulness_ros.cli.front_end_args import read_params
+    from carefulness_ros.core.pipeline import PipelineConfig
     from carefulness_ros.io.extract import find_bags
 
     if args.runs < 1 or args.seconds <= 0:
         raise UserError("--runs must be at least 1 and --seconds positive")
+    config = read_params(args.params, PipelineConfig(), "")  # a file the nodes would refuse: exit 2, before any run
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if args.soak_minutes > 0:
         from carefulness_ros.benchmark.graph import soak
 
-        result = soak(args.soak_minutes, args.model, log=lambda s: print(s, flush=True))
+        result = soak(args.soak_minutes, args.model, log=lambda s: print(s, flush=True), params_file=args.params)
         if args.json:
             args.json.write_text(json.dumps(result, indent=2) + "\n")
         ok = result["segments_without_label"] == result["labels_without_segment"] == 0 and \
@@ -70,7 +76,8 @@ def _bench(args: argparse.Namespace) -> int:
         if unknown:
             raise UserError(f"unknown front end {unknown[0]!r}; use {', '.join(FRONT_ENDS)}")
         result = compare_front_ends(args.compare_front_ends, args.runs, args.seconds, args.load_minutes,
-                                    args.model, log=lambda s: print(s, file=sys.stderr, flush=True))
+                                    args.model, log=lambda s: print(s, file=sys.stderr, flush=True),
+                                    params_file=args.params)
         if args.json:
             args.json.write_text(json.dumps(result, indent=2) + "\n")
         print(format_comparison(result))
@@ -84,6 +91,6 @@ def _bench(args: argparse.Namespace) -> int:
         return 0
     bags = find_bags(args.bags) if args.bags else []
     results = run_bench(args.runs, args.seconds, args.load_minutes, bags, args.workers, args.model, args.json,
-                        log=lambda s: print(s, file=sys.stderr, flush=True))
+                        log=lambda s: print(s, file=sys.stderr, flush=True), params_file=args.params, config=config)
     print(format_bench(results))
     return 0

@@ -11,6 +11,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from carefulness_ros.cli.front_end_args import add_params_argument
+
 
 def add_parsers(sub: Any) -> None:
     p = sub.add_parser(
@@ -29,10 +31,14 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
     p.add_argument("--front-end", choices=("default", "paper"), default=None,
-                   help="named front-end configuration (default: the one the model was trained on; offline only, "
-                   "--through-ros runs the nodes with their own parameters)")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
-                   help="optical flow to compute; use the method the model was trained on (default: %(default)s)")
+                   help="named front-end configuration to start from (default: the whole configuration the model "
+                   "was trained on, from its card); --params overrides it; offline only, --through-ros runs the "
+                   "nodes with their own parameters")
+    add_params_argument(p, "override the front end (the model's, or --front-end's); with --through-ros the file "
+                        "goes to the nodes, as with 'run'")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
+                   help="optical flow to compute (default: the model's, or the --params file's); it also picks the "
+                   "shipped model when --model is not given")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
     p.set_defaults(func=run_evaluate)
 
@@ -68,12 +74,14 @@ def _finite(obj: Any) -> Any:
 def run_evaluate(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.core.pipeline import front_end
+    from carefulness_ros.cli.front_end_args import read_params, warn_if_different, with_flow_method
+    from carefulness_ros.core.pipeline import PipelineConfig, front_end
     from carefulness_ros.eval.offline import BagOutcome, evaluate_offline, provisional_json
     from carefulness_ros.eval.results import build_results, score_bag
     from carefulness_ros.eval.table import format_table
     from carefulness_ros.io.errors import BagError
     from carefulness_ros.io.extract import find_bags
+    from carefulness_ros.io.params_file import config_to_dict
 
     if args.workers < 1:
         raise UserError("--workers must be at least 1")
@@ -92,21 +100,22 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from carefulness_ros.ml.shipped import model_for
 
     torch.set_num_threads(1)
-    model = model_for(args.flow_method, args.model)
+    # the file's flow method picks the shipped model as --flow-method does
+    method = args.flow_method or (read_params(args.params, PipelineConfig()).flow.method if args.params else None)
+    model = model_for(method, args.model)
     classifier = CarefulnessClassifier(model)
-    trained_on = classifier.model.flow_method
-    if trained_on != args.flow_method:
-        print(f"carefulness evaluate: warning: the model was trained on {trained_on} flow, evaluating with "
-              f"{args.flow_method}; expect poor labels (train one with --flow-method {args.flow_method})",
-              file=sys.stderr)
-    # offline, the front end the model was trained on unless --front-end says otherwise; through ROS, the nodes'
-    front_end_name = "default" if args.through_ros else (args.front_end or classifier.model.front_end)
+    trained_on = classifier.model.front_end_config
     if args.through_ros and args.front_end not in (None, "default"):
         raise UserError("--through-ros runs the nodes with their own parameters (the default front end); evaluate "
-                        f"--front-end {args.front_end} offline, or run the nodes with a parameter file")
-    if front_end_name != classifier.model.front_end:
-        print(f"carefulness evaluate: warning: the model was trained on the {classifier.model.front_end} front end, "
-              f"evaluating with {front_end_name}; expect poor labels", file=sys.stderr)
+                        f"--front-end {args.front_end} offline, or give the nodes a --params file")
+    # offline: the model's configuration (or the named one), then the file; through ROS: the nodes' defaults, then
+    # the file, as 'run' gives it to them
+    if args.through_ros:
+        base = PipelineConfig()
+    else:
+        base = front_end(args.front_end, trained_on.flow.method) if args.front_end else trained_on
+    config = with_flow_method(read_params(args.params, base, "" if args.through_ros else None), args.flow_method)
+    warn_if_different("evaluate", classifier.name, trained_on, config)
     interrupted = False
     outcomes: list[BagOutcome] = []
     try:
@@ -117,11 +126,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 try:
                     outcomes.append(evaluate_through_ros(bag, model, args.image_topic,
                                                          args.annotations[i] if args.annotations else None,
-                                                         args.rate, flow_method=args.flow_method))
+                                                         args.rate, flow_method=args.flow_method,
+                                                         params_file=args.params))
                 except BagError as err:
                     outcomes.append(BagOutcome(bag, error=str(err), partial=True))
         else:
-            config = front_end(front_end_name, args.flow_method)
             outcomes = evaluate_offline(bags, classifier, config, args.image_topic, args.annotations, args.workers)
     except KeyboardInterrupt as stop:
         interrupted = True
@@ -133,6 +142,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     results = build_results(per_bag, annotated)
     results["provisional"] = provisional_json(done)  # what carefulness/early_labels carries (issue 17)
     results["model"] = {"name": classifier.name, "sha256": classifier.model.sha256}
+    results["front_end"] = {"config": config_to_dict(config), "params_file": str(args.params) if args.params else None}
     results["mode"] = "through-ros" if args.through_ros else "offline"
     results["bags"] = [{"path": str(o.path), "error": o.error or None, "read": o.summary or None,
                         "partial": o.partial} for o in outcomes]

@@ -12,7 +12,10 @@ from carefulness_ros.core.synth.scene import SCENARIOS
 
 
 def _graph_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", type=Path, default=None, metavar="FILE", help="ROS 2 YAML parameter file")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="ROS 2 parameter file given to every node (node: ros__parameters: ..., /** for all); checked "
+                   "first (exit 2 on a parameter the nodes would refuse), and its front end compared with the "
+                   "model's; --flow-method overrides its flow.method")
     p.add_argument("--namespace", default="", help="namespace of all nodes and topics, e.g. /robot1")
     p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="extra topic remapping")
     p.add_argument("--single-process", action="store_true", help="compose all nodes in one process")
@@ -56,7 +59,10 @@ def add_parsers(sub: Any) -> None:
 def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: list[tuple[str, str]],
              node_params: dict[str, list[tuple[str, str]]]) -> Any:
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.ml.shipped import model_for
+    from carefulness_ros.cli.front_end_args import read_params, with_flow_method
+    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.io.params_file import node_parameters
+    from carefulness_ros.ml.shipped import DEFAULT_MODEL, model_for
     from carefulness_ros.ros.launcher import GraphOptions
 
     remaps = list(extra_remaps)
@@ -65,18 +71,40 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
             raise UserError(f"--remap {item!r} must look like FROM:=TO")
         src, dst = item.split(":=", 1)
         remaps.append((src, dst))
-    if args.params is not None and not args.params.is_file():
-        raise UserError(f"--params {args.params}: no such file")
-    if args.model is not None or args.flow_method:
-        # DIS features need the model trained on them: the shipped one unless --model says otherwise
-        node_params.setdefault("classifier", []).append(("model", str(model_for(args.flow_method, args.model))))
-    if args.flow_method:
-        node_params.setdefault("optical_flow", []).append(("flow.method", args.flow_method))
     ns = args.namespace
     if ns and not ns.startswith("/"):
         ns = "/" + ns
+    config = with_flow_method(read_params(args.params, PipelineConfig(), ns), args.flow_method)
+    from_file = node_parameters(args.params, ns) if args.params else {}
+    model = args.model
+    if model is None and "model" in from_file.get("classifier", {}):
+        model = Path(from_file["classifier"]["model"])
+    if args.model is not None or args.flow_method or (model is None and config.flow.method != "farneback"):
+        # DIS features need the model trained on them: the shipped one unless --model (or the file) says otherwise
+        model = model_for(config.flow.method, model)
+        node_params.setdefault("classifier", []).append(("model", str(model)))
+    if args.flow_method:
+        node_params.setdefault("optical_flow", []).append(("flow.method", args.flow_method))
+    _compare_with_model(args.command, model or DEFAULT_MODEL, config)
     return GraphOptions(nodes=nodes, namespace=ns, params_file=str(args.params) if args.params else None,
                         remaps=remaps, node_params=node_params)
+
+
+def _compare_with_model(command: str, model: Path, config: Any) -> None:
+    """Warn, before launching, when the nodes will compute other features than the model was trained on (read
+    from its card without loading torch; a card that cannot be read is the classifier node's to report)."""
+    import json
+
+    from carefulness_ros.cli.front_end_args import warn_if_different
+    from carefulness_ros.io.params_file import card_front_end
+
+    card = model.with_suffix("") if model.suffix in (".safetensors", ".json") else model
+    try:
+        features = json.loads(card.with_name(card.name + ".json").read_text()).get("features", {})
+        trained_on = card_front_end(features)
+    except (OSError, ValueError, AttributeError, TypeError):
+        return
+    warn_if_different(command, card.name, trained_on, config)
 
 
 def _default_isolation() -> None:

@@ -125,7 +125,7 @@ def run(argv: Sequence[str] | None = None) -> int:
         return func(args)
     except known as err:
         print(f"carefulness {args.command}: {err}", file=sys.stderr)
-        return EXIT_FAILURE
+        return getattr(err, "exit_status", EXIT_FAILURE)
     except KeyboardInterrupt:
         print(f"carefulness {args.command}: interrupted", file=sys.stderr)
         return 130

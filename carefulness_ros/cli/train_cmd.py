@@ -9,6 +9,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from carefulness_ros.cli.front_end_args import add_params_argument
 from carefulness_ros.io.extract import extract_many, find_bags
 
 if TYPE_CHECKING:
@@ -33,11 +34,14 @@ def _add_data_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
     p.add_argument("--workers", type=int, default=2, help="processes for extraction (default 2)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
-                   help="optical flow the model is trained on; run and evaluate it with the same method")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
+                   help="optical flow the model is trained on (default: the --params file's, else farneback); run "
+                   "and evaluate it with the same method")
     p.add_argument("--front-end", choices=("default", "paper"), default="default",
-                   help="named front-end configuration the V(t) features come from; recorded in the model card "
-                   "(default: %(default)s; paper: the paper's fixed thresholds and signed mean)")
+                   help="named front-end configuration the V(t) features come from, before --params (default: "
+                   "%(default)s; paper: the paper's fixed thresholds and signed mean); the whole configuration is "
+                   "recorded in the model card")
+    add_params_argument(p, "override --front-end's")
 
 
 def _add_training_arguments(p: argparse.ArgumentParser) -> None:
@@ -100,9 +104,11 @@ def add_parser(sub: Any) -> None:
 
 
 def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
+    """--front-end, then the --params file, then --flow-method."""
+    from carefulness_ros.cli.front_end_args import read_params, with_flow_method
     from carefulness_ros.core.pipeline import front_end
 
-    return front_end(args.front_end, args.flow_method)
+    return with_flow_method(read_params(args.params, front_end(args.front_end)), args.flow_method)
 
 
 def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
@@ -160,8 +166,9 @@ def _init_model(args: argparse.Namespace) -> LoadedModel | None:
         raise UserError(f"--init: {err}") from err
     if args.causal and model.module.config.bidirectional:
         raise UserError(f"--init {args.init} is a bidirectional model; drop --causal to fine-tune it")
-    if model.flow_method != args.flow_method:
-        raise UserError(f"--init {args.init} was trained on {model.flow_method} features, not {args.flow_method}; "
+    flow_method = _pipeline_config(args).flow.method
+    if model.flow_method != flow_method:
+        raise UserError(f"--init {args.init} was trained on {model.flow_method} features, not {flow_method}; "
                         f"pass --flow-method {model.flow_method}")
     return model
 
@@ -183,11 +190,13 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.io.params_file import config_to_dict
     from carefulness_ros.ml.prefixes import prefix_accuracy
     from carefulness_ros.ml.store import save_model
     from carefulness_ros.ml.train import split_samples, train
 
     torch.set_num_threads(1)
+    config = _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     bags, samples, stats = _samples(args, "train")
     train_config, model_config = _configs(args, args.split)
@@ -217,9 +226,11 @@ def run(args: argparse.Namespace) -> int:
                      "epochs_run": len(result.history)},
         "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(args.init)},
         "calibration": result.calibration,
-        "features": {"flow_method": args.flow_method, "front_end": args.front_end,
-                     "feature_rate_hz": _pipeline_config(args).flow.feature_rate_hz,
-                     "image_size": [_pipeline_config(args).flow.width, _pipeline_config(args).flow.height]},
+        "features": {"flow_method": config.flow.method, "front_end": args.front_end,
+                     "params_file": str(args.params) if args.params else None,
+                     "feature_rate_hz": config.flow.feature_rate_hz,
+                     "image_size": [config.flow.width, config.flow.height],
+                     "pipeline": config_to_dict(config)},  # all of it: what run and evaluate compare against
         "metrics": {"test": test, "final_epoch": result.history[-1] if result.history else {}},
         "command": "carefulness train " + " ".join(sys.argv[2:]),
     }
@@ -258,6 +269,7 @@ def run_curve(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if args.draws < 1:
         raise UserError("--draws must be at least 1")
+    _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     _, samples, _ = _samples(args, "learning-curve")
     subjects = sorted({s.subject for s in samples})

@@ -49,8 +49,9 @@ class _Recording:
 
 def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None, annotations: Path | None = None,
                          rate: float = 1.0, log: Callable[[str], None] | None = None,
-                         flow_method: str | None = None) -> BagOutcome:
-    """Labels of the live graph on this bag; recognition time = label arrival - publication of the end frame."""
+                         flow_method: str | None = None, params_file: Path | None = None) -> BagOutcome:
+    """Labels of the live graph on this bag; recognition time = label arrival - publication of the end frame.
+    `params_file` goes to the nodes (before `flow_method`, which overrides its flow.method)."""
     reader = open_reader(bag)
     try:
         image_topic, image_type = choose_image_topic(reader, bag, topic)
@@ -70,7 +71,8 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
         params["classifier"] = [("model", str(model))]
     if flow_method:
         params["optical_flow"].append(("flow.method", flow_method))
-    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params), restart=False,
+    launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params,
+                                     params_file=str(params_file) if params_file else None), restart=False,
                         log=log or (lambda line: None))
     rec = _Recording()
     store = typestore()

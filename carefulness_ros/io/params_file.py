@@ -12,7 +12,7 @@ import yaml
 
 from carefulness_ros.core.early import EarlyConfig
 from carefulness_ros.core.errors import ConfigError
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.pipeline import PipelineConfig, front_end
 from carefulness_ros.io.errors import IoError
 
 # Which node declares which stage configuration under which prefix (ros/optical_flow.py, velocity.py,
@@ -50,7 +50,7 @@ def read_pipeline_config(path: Path, base: PipelineConfig | None = None,
     of range, malformed YAML or a missing file. `namespace` is the graph's ("" for the root); None matches the
     file's entries by node name in any namespace (offline, there is no graph)."""
     base = base or PipelineConfig()
-    overrides = _node_values(path, namespace)
+    overrides = node_parameters(path, namespace)
     sections = {f.name for f in dataclasses.fields(base)}
     changes: dict[str, Any] = {}
     for node, stages in STAGES.items():
@@ -68,8 +68,9 @@ def read_pipeline_config(path: Path, base: PipelineConfig | None = None,
     return dataclasses.replace(base, **changes)
 
 
-def _node_values(path: Path, namespace: str | None) -> dict[str, dict[str, Any]]:
-    """node -> {parameter: value} the file gives it, type-checked, later entries winning as in rcl."""
+def node_parameters(path: Path, namespace: str | None = None) -> dict[str, dict[str, Any]]:
+    """node -> {parameter: value} the file gives it, names and types checked, later entries winning as in rcl
+    (values are checked against the stages' ranges by read_pipeline_config)."""
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -204,6 +205,14 @@ def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConf
         except ConfigError as err:
             raise ConfigError(f"{f.name}.{err}") from None
     return dataclasses.replace(base, **changes)
+
+
+def card_front_end(features: dict[str, Any]) -> PipelineConfig:
+    """The front end a model card's `features` section records: its `pipeline` dict over the named front end
+    (cards without it: that front end, `front_end`, default paper, with the card's flow method)."""
+    base = front_end(str(features.get("front_end", "paper")), str(features.get("flow_method", "farneback")))
+    recorded = features.get("pipeline")
+    return base if recorded is None else config_from_dict(recorded, base)
 
 
 def differences(a: PipelineConfig, b: PipelineConfig) -> list[tuple[str, Any, Any]]:

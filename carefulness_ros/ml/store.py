@@ -7,7 +7,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from safetensors import SafetensorError
@@ -16,6 +16,9 @@ from safetensors.torch import load_file, save_file
 from carefulness_ros.ml.calibration import MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
+
+if TYPE_CHECKING:
+    from carefulness_ros.core.pipeline import PipelineConfig
 
 FORMAT = "carefulness_ros.bilstm/1"
 MAX_MODEL_BYTES = 16 * 1024 * 1024  # the paper's network is ~40 kB; anything this big is not ours
@@ -43,6 +46,14 @@ class LoadedModel:
     def front_end(self) -> str:
         """The named front end its training features came from (cards before the change gate: paper)."""
         return str(self.card.get("features", {}).get("front_end", "paper"))
+
+    @property
+    def front_end_config(self) -> PipelineConfig:
+        """The whole front-end configuration its training features came from (the card's features.pipeline);
+        cards without it: the named front end they record, with their flow method."""
+        from carefulness_ros.io.params_file import card_front_end
+
+        return card_front_end(self.card.get("features", {}))
 
 
 def paths_for(path: Path) -> tuple[Path, Path]:
@@ -124,8 +135,13 @@ def load_model(path: Path) -> LoadedModel:
             raise _fail(path, f"tensor {key} holds non-finite values")
     module.load_state_dict(tensors)
     module.eval()
-    return LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card,
-                       temperature)
+    loaded = LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card,
+                         temperature)
+    try:
+        loaded.front_end_config  # noqa: B018 - checked once here, so later uses cannot fail
+    except (AttributeError, TypeError, ValueError) as err:
+        raise _fail(path, f"the card's front-end configuration (features) is malformed ({err})") from err
+    return loaded
 
 
 def _temperature(path: Path, card: dict[str, Any]) -> float:

@@ -141,4 +141,4 @@ def test_dis_flow_picks_the_shipped_dis_model_unless_one_is_given(short_bag: Pat
     assert "warning" not in result.stderr  # model and flow agree
     mismatched = cli("evaluate", str(short_bag), "--flow-method", "dis", "--model", str(random_model),
                      "--json", str(out))
-    assert mismatched.returncode == 0 and "trained on farneback flow" in mismatched.stderr
+    assert mismatched.returncode == 0 and "flow.method farneback (model) vs dis (this run)" in mismatched.stderr
