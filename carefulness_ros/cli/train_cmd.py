@@ -25,6 +25,9 @@ OTHER_WEIGHT = 0.5
 # With --prefix-augment (same data, 5 seeds): final-label accuracy 86.2% -> 84.6% at prefix weight 0.5
 # (83.1% at 1), accuracy with half of each movement seen 50.0% -> 71.7%.
 PREFIX_WEIGHT = 0.5
+CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, without importing torch here
+CALIBRATION = "validation"
+CALIBRATION_FOLDS = 5
 
 
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,8 +70,13 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
-    p.add_argument("--no-calibration", action="store_true",
-                   help="do not fit a temperature on the validation split (p_careful stays the raw ratio)")
+    p.add_argument("--calibration", choices=CALIBRATIONS, default=None,
+                   help="where the temperature that calibrates p_careful is fitted: none; validation (the "
+                   "validation transports); crossfit (out-of-fold predictions of --calibration-folds extra "
+                   f"models over the training and validation subjects) (default: {CALIBRATION})")
+    p.add_argument("--calibration-folds", type=int, default=CALIBRATION_FOLDS, metavar="K",
+                   help=f"folds of --calibration crossfit, each one extra training (default {CALIBRATION_FOLDS})")
+    p.add_argument("--no-calibration", action="store_true", help="the same as --calibration none")
 
 
 def add_parser(sub: Any) -> None:
@@ -125,6 +133,10 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
         raise UserError("--other-weight must be positive")
     if not args.prefix_weight > 0:
         raise UserError("--prefix-weight must be positive")
+    if args.no_calibration and args.calibration not in (None, "none"):
+        raise UserError(f"--no-calibration contradicts --calibration {args.calibration}; give one of them")
+    if args.calibration_folds < 2:
+        raise UserError("--calibration-folds must be at least 2")
     bags = find_bags(args.inputs)
     if args.annotations and len(args.annotations) != len(bags):
         raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
@@ -181,7 +193,8 @@ def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
                                other_weight=args.other_weight, prefix_augment=args.prefix_augment,
                                prefix_weight=args.prefix_weight,
                                refit_normalization=args.refit_normalization,
-                               calibrate=not args.no_calibration)
+                               calibration="none" if args.no_calibration else args.calibration or CALIBRATION,
+                               calibration_folds=args.calibration_folds)
     model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
     return train_config, model_config
 
@@ -208,7 +221,10 @@ def run(args: argparse.Namespace) -> int:
               | {"other_NC": sum(not s.is_transport for s in part)}
               for name, part in (("train", train_set), ("validation", val_set), ("test", test_set))}
     print("split:", json.dumps(counts))
-    result = train(train_set, val_set, test_set, train_config, model_config, init=init)
+    try:
+        result = train(train_set, val_set, test_set, train_config, model_config, init=init)
+    except ValueError as err:  # e.g. too few subjects for the calibration folds
+        raise UserError(str(err)) from err
     test: dict[str, Any] = result.test
     if test:
         transports = [s for s in test_set if s.is_transport]

@@ -2,7 +2,7 @@
 
 Beyond the paper (each an option recorded in the card): reaching and returning segments as NC examples,
 random prefixes of each sequence for early recognition, a start from an existing model, and a temperature
-fitted on the validation split so that p_careful is calibrated.
+that calibrates p_careful, fitted on the validation split or cross-fitted over the training subjects.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ class TrainConfig:
     prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
     prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
     prefix_weight: float = 0.5  # loss weight of a prefix example relative to its whole sequence
-    calibrate: bool = True  # fit a temperature on the validation transports
+    calibration: str = "validation"  # none | validation | crossfit: where the temperature is fitted (CALIBRATIONS)
+    calibration_folds: int = 5  # crossfit: folds over the training and validation subjects (sequences if random)
     refit_normalization: bool = False  # with an init model: z-score with the new training data, not the model's
 
 
@@ -69,6 +70,13 @@ class MatchStats:
     other_segments: int = 0
     other_used: int = 0  # other segments taken as NC examples (others_as_nc)
 
+
+CALIBRATIONS = {
+    "none": "no temperature (p_careful is the raw ratio of the two output units)",
+    "validation": "a temperature fitted on the validation transports",
+    "crossfit": "a temperature fitted on out-of-fold logits: the training and validation subjects in K folds, "
+                "each predicted by a model trained (as the final one) without them",
+}
 
 MAX_TRANSPORT_SHARE = 0.25  # an "other" example may lie at most this much of its length inside transports
 
@@ -199,8 +207,11 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     With `init`, training starts from that model's weights and normalisation (its architecture is kept;
     `refit_normalization` z-scores with the new training data instead;
     epoch 0, the unchanged model, competes in early stopping, so fine-tuning never ends worse on validation).
+    `config.calibration` then chooses the temperature stored with the model (CALIBRATIONS).
     """
     config = config or TrainConfig()
+    if config.calibration not in CALIBRATIONS:
+        raise ValueError(f"calibration {config.calibration!r} is not one of {', '.join(CALIBRATIONS)}")
     if init is not None:
         if model_config is not None and model_config != init.module.config:
             raise ValueError(f"the init model {init.name} is a {init.module.config}, not the requested "
@@ -209,6 +220,20 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     model_config = model_config or ModelConfig()
     if not train_set or not val_set:
         raise ValueError("training needs non-empty training and validation sets")
+    folds = crossfit_folds(list(train_set) + list(val_set), config) if config.calibration == "crossfit" else []
+    result = _fit(train_set, val_set, config, model_config, progress, init)
+    if config.calibration == "validation":
+        result.calibration = calibrate(result.module, result.normalization, val_set)
+    elif config.calibration == "crossfit":
+        result.calibration = crossfit_calibration(folds, config, model_config, progress, init)
+    if test_set:
+        result.test = evaluate_samples(result.module, result.normalization, test_set, result.temperature)
+    return result
+
+
+def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainConfig, model_config: ModelConfig,
+         progress: bool, init: LoadedModel | None) -> TrainResult:
+    """The training loop with early stopping on `val_set`; no calibration, no test."""
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
@@ -282,9 +307,6 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     module.load_state_dict(best_state)
     module.eval()
     result.best_epoch = best_epoch
-    result.calibration = calibrate(module, norm, val_set) if config.calibrate else {"temperature": 1.0}
-    if test_set:
-        result.test = evaluate_samples(module, norm, test_set, result.temperature)
     return result
 
 
@@ -306,6 +328,72 @@ def calibrate(module: CarefulnessBiLSTM, norm: Normalization, val_set: Sequence[
             "validation_nll": {"before": round(negative_log_likelihood(careful_probability(logits), careful), 4),
                                "after": round(negative_log_likelihood(careful_probability(logits, temperature),
                                                                       careful), 4)}}
+
+
+def crossfit_folds(pool: Sequence[Sample], config: TrainConfig) -> list[tuple[list[Sample], list[Sample]]]:
+    """(held-out, rest) per fold: subjects dealt into `calibration_folds` folds (whole sequences if random).
+
+    Every fold leaves enough subjects in the rest for its own training and validation split.
+    """
+    k = config.calibration_folds
+    if k < 2:
+        raise ValueError(f"cross-fitted calibration needs at least 2 folds, not {k}")
+    rng = random.Random(config.seed + 7919)  # not the split's stream: the folds must not mirror the split
+    if config.split == "subject":
+        subjects = sorted({s.subject for s in pool})
+        if len(subjects) < k or len(subjects) - math.ceil(len(subjects) / k) < 3:
+            raise ValueError(f"{k} folds over {len(subjects)} training and validation subjects leave too few to "
+                             "train each fold's model (3 subjects); use fewer --calibration-folds or "
+                             "--calibration validation")
+        rng.shuffle(subjects)
+        fold_of = {subject: i % k for i, subject in enumerate(subjects)}
+        index = [fold_of[s.subject] for s in pool]
+    else:
+        if sum(s.is_transport for s in pool) < 2 * k:
+            raise ValueError(f"{k} folds need at least {2 * k} training and validation transports")
+        order = list(range(len(pool)))
+        rng.shuffle(order)
+        index = [0] * len(pool)
+        for i, j in enumerate(order):
+            index[j] = i % k
+    return [([s for s, f in zip(pool, index, strict=True) if f == fold],
+             [s for s, f in zip(pool, index, strict=True) if f != fold]) for fold in range(k)]
+
+
+def crossfit_calibration(folds: Sequence[tuple[list[Sample], list[Sample]]], config: TrainConfig,
+                         model_config: ModelConfig, progress: bool = True,
+                         init: LoadedModel | None = None) -> dict[str, object]:
+    """Temperature scaling fitted on out-of-fold logits: each fold predicted by a model trained without it.
+
+    A fold's model is trained as the final one (same options, its own validation split of the rest for early
+    stopping), so its out-of-fold logits are as over- or underconfident as the final model's on new subjects;
+    one validation subject is too few to tell (measured: it chose T < 1 where held-out subjects needed T > 1).
+    """
+    share = config.val_fraction / (config.train_fraction + config.val_fraction)
+    inner = replace(config, train_fraction=1 - share, val_fraction=share, calibration="none")
+    logits, careful, per_fold = [], [], []
+    for k, (held_out, rest) in enumerate(tqdm(folds, unit="fold", desc="crossfit", disable=None if progress else True)):
+        fit_set, stop_set, spare = split_samples(rest, replace(inner, seed=config.seed + 1000 * (k + 1)))
+        fold = _fit(fit_set + spare, stop_set, replace(inner, seed=config.seed + 1000 * (k + 1)), model_config,
+                    False, init)
+        transports = [s for s in held_out if s.is_transport]
+        fold_logits = sample_logits(fold.module, fold.normalization, transports)
+        fold_careful = np.array([s.label == "C" for s in transports])
+        logits.append(fold_logits)
+        careful.append(fold_careful)
+        per_fold.append({"held_out": sorted({s.subject for s in held_out}) if config.split == "subject" else None,
+                         "transports": len(transports), "best_epoch": fold.best_epoch,
+                         "temperature": fit_temperature(fold_logits, fold_careful)})
+    all_logits, all_careful = np.concatenate(logits), np.concatenate(careful)
+    temperature = fit_temperature(all_logits, all_careful)
+    before, after = careful_probability(all_logits), careful_probability(all_logits, temperature)
+    return {"temperature": temperature, "method": "temperature scaling of both output logits",
+            "fitted_on": f"{len(all_careful)} out-of-fold transports ({len(folds)} folds)",
+            "folds": per_fold,
+            "out_of_fold_nll": {"before": round(negative_log_likelihood(before, all_careful), 4),
+                                "after": round(negative_log_likelihood(after, all_careful), 4)},
+            "out_of_fold_ece": {"before": reliability(before, all_careful)["ece"],
+                                "after": reliability(after, all_careful)["ece"]}}
 
 
 def evaluate_samples(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample],
