@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from carefulness_ros.core.segmentation import SegmentationConfig
 from carefulness_ros.io.extract import extract
 from carefulness_ros.io.video import import_video
 from tests.conftest import cli, realworld
@@ -13,10 +14,13 @@ from tests.conftest import cli, realworld
 # the fourth movement ends at 24.7 s: the forearm is still leaving the top left corner at 24.6 s).
 BOTTLE_MOVING = [(5.8, 7.4), (11.2, 13.5), (15.8, 18.1), (21.9, 24.7), (27.2, 29.1), (30.8, 32.2), (34.5, 37.1)]
 TOLERANCE_S = 0.4
+# a segment starts onset_lead_samples before V crossed tau, on purpose (the onset of a movement is slower than
+# any threshold, core/segmentation.py): that lead may reach before the motion the eye reads off the clip
+LEAD_S = SegmentationConfig().onset_lead_samples / 15.0
 
 
 def _inside_motion(start: float, end: float) -> bool:
-    return any(s - TOLERANCE_S <= start and end <= e + TOLERANCE_S for s, e in BOTTLE_MOVING)
+    return any(s - TOLERANCE_S - LEAD_S <= start and end <= e + TOLERANCE_S for s, e in BOTTLE_MOVING)
 
 
 def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path) -> None:

@@ -54,7 +54,7 @@ class FeaturePipeline:
 
 # Named front ends. "default" is the dataclass defaults; "paper" is the paper's rule as this project shipped it
 # before the change gate: fixed magnitude thresholds (20 px/s, 12 px/s while moving), the signed mean of u, v
-# over the region, tau on V, no brightness compensation and no change gate.
+# over the region, tau on V (a movement starts at the crossing), no brightness compensation and no change gate.
 FRONT_ENDS = ("default", "paper")
 
 
@@ -66,5 +66,6 @@ def front_end(name: str, flow_method: str = "farneback") -> PipelineConfig:
         return PipelineConfig(
             flow=FlowConfig(method=flow_method, brightness_compensation=False, change_gate=0.0),
             region=RegionConfig(magnitude_threshold=20.0, release_threshold=12.0, min_component_area=60,
-                                min_area_fraction=0.003, region_speed="signed"))
+                                min_area_fraction=0.003, region_speed="signed"),
+            segmentation=SegmentationConfig(onset_lead_samples=0))
     raise ValueError(f"unknown front end {name!r}; use one of {', '.join(FRONT_ENDS)}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 from dataclasses import field as dc_field
 
@@ -28,6 +30,11 @@ class SegmentationConfig:
     max_duration_s: float = field(20.0, "An open movement longer than this is dropped and the stage waits "
                                   "for V to fall below tau [s]", 1.0, 600.0)
     sample_period_s: float = field(1.0 / 15.0, "Nominal period of the feature series [s]", 0.001, 1.0)
+    onset_lead_samples: int = field(
+        2, "Rest samples just before V rises above tau that are counted as the movement's first samples: the "
+        "front end sees a movement only once its image speed clears the moving-region thresholds, about two "
+        "samples after it began (measured on the training subjects); the 1 s rule and max_duration_s still "
+        "apply from the crossing of tau. 0 is the paper's rule", 0, 15)
     wait_for_rest: bool = field(True, "After a start, reset or gap, ignore a movement already under way until "
                                 "V has fallen below tau once (so a restarted stage never emits half a movement)")
 
@@ -37,7 +44,8 @@ class SegmentationConfig:
 
 @dataclass(frozen=True)
 class Segment:
-    """A movement: the V(t) samples from its first sample above tau up to the frame that ended it."""
+    """A movement: its V(t) samples from its onset (the lead-in, then the first above tau) up to the frame that
+    ended it."""
 
     start_ns: int
     end_ns: int  # stamp of the first sample below tau (the frame that ended the movement)
@@ -93,7 +101,8 @@ class OpenSegment:
 
 @dataclass
 class _Open:
-    start_ns: int
+    start_ns: int  # the first sample kept: onset_lead_samples before the crossing of tau when there were such
+    crossed_ns: int  # the first sample above tau
     stamps: list[int] = dc_field(default_factory=list)
     speeds: list[float] = dc_field(default_factory=list)
     below: int = 0  # consecutive samples below tau at the tail
@@ -110,6 +119,8 @@ class Segmenter:
         self._last_ns: int | None = None
         self._suppressed = self.config.wait_for_rest  # until V falls below tau
         self._sequence = 0
+        # the rest samples since the last segment, reset or gap: the lead-in of the next movement
+        self._rest: deque[tuple[int, float]] = deque(maxlen=max(1, self.config.onset_lead_samples))
 
     def update(self, stamp_ns: int, speed: float) -> Segment | None:
         """Feed one sample; returns a segment when this sample ends a long-enough movement."""
@@ -130,11 +141,19 @@ class Segmenter:
         moving = speed > c.tau  # NaN compares False: a broken sample reads as rest
         if self._suppressed:
             self._suppressed = moving
+            if not moving:
+                self._remember_rest(stamp_ns, speed)
             return None
         segment = self._open
         if segment is None:
             if moving:
-                self._open = _Open(start_ns=stamp_ns, stamps=[stamp_ns], speeds=[speed])
+                lead = list(self._rest) if c.onset_lead_samples else []
+                self._rest.clear()
+                stamps = [s for s, _ in lead] + [stamp_ns]
+                self._open = _Open(start_ns=stamps[0], crossed_ns=stamp_ns, stamps=stamps,
+                                   speeds=[v for _, v in lead] + [speed])
+            else:
+                self._remember_rest(stamp_ns, speed)
             return None
         if moving:
             segment.below = 0
@@ -148,7 +167,7 @@ class Segmenter:
                 return self._close(segment, stamp_ns)
             segment.stamps.append(stamp_ns)
             segment.speeds.append(speed)
-        if (stamp_ns - segment.start_ns) / NS_PER_S > c.max_duration_s:
+        if (stamp_ns - segment.crossed_ns) / NS_PER_S > c.max_duration_s:
             self.counters.too_long += 1
             self._open = None
             self._suppressed = True
@@ -165,7 +184,7 @@ class Segmenter:
         keep = len(segment.speeds) - (segment.below - 1)  # samples below tau held at the tail are not kept
         speeds = np.asarray(segment.speeds[:keep], dtype=np.float32)
         end_ns = segment.first_below_ns
-        if (end_ns - segment.start_ns) / NS_PER_S < self.config.min_duration_s - STAMP_TOLERANCE_S:
+        if (end_ns - segment.crossed_ns) / NS_PER_S < self.config.min_duration_s - STAMP_TOLERANCE_S:
             self.counters.too_short += 1
             return None
         self._sequence += 1
@@ -174,8 +193,15 @@ class Segmenter:
                        sample_period_s=self.config.sample_period_s, sequence=self._sequence,
                        ended_by_ns=stamp_ns)
 
+    def _remember_rest(self, stamp_ns: int, speed: float) -> None:
+        if self.config.onset_lead_samples and math.isfinite(speed):
+            self._rest.append((stamp_ns, speed))
+        else:
+            self._rest.clear()  # a broken sample is no lead-in
+
     def _drop_open(self) -> None:
         self._open = None
+        self._rest.clear()
         self._suppressed = self.config.wait_for_rest
 
     def reset(self) -> None:

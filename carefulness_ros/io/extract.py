@@ -1,4 +1,11 @@
-"""Run the feature stages over a bag's frames (exactly the live nodes' code), with a per-bag cache."""
+"""Run the feature stages over a bag's frames (exactly the live nodes' code), with a per-bag cache.
+
+The cache holds the expensive part, the V(t) series (flow and velocity over every frame), keyed on the bag, the
+flow and region configuration and the code that computes them. Segments are cut from the series on every
+extract, cached or not, by the segmentation stage itself: it sees nothing but (stamp, V) samples, so cutting
+them afterwards gives exactly what the live node gives, and a change of tau, of any segmentation parameter or
+of the segmentation code costs no flow.
+"""
 
 from __future__ import annotations
 
@@ -22,13 +29,16 @@ import numpy as np
 from carefulness_ros import __version__
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
-from carefulness_ros.core.segmentation import Segment
+from carefulness_ros.core.segmentation import Segment, SegmentationConfig, Segmenter
 from carefulness_ros.io.annotations import read_csv
 from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader, read_annotations
 from carefulness_ros.io.errors import BagError, ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
 PACKAGE = "carefulness_ros"
+# Segments are recomputed from the cached series on every extract (see the module docstring), so the
+# segmentation code is no part of the series' key.
+NOT_IN_KEY = ("core/segmentation.py",)
 # Besides the package's own code: the libraries that read the bags and compute on the frames (OpenCV's flow,
 # numpy's reductions); their versions are part of the cache key.
 LIBRARY_VERSIONS = {"numpy": lambda: np.__version__, "opencv": lambda: cv2.__version__,
@@ -50,6 +60,8 @@ class BagFeatures:
     frames: int = 0
     bad_frames: int = 0
     counters: dict[str, int] = field(default_factory=dict)
+    # per velocity sample: the time its frame took in conversion, flow and velocity [ms]
+    sample_ms: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     @property
     def duration_s(self) -> float:
@@ -125,6 +137,8 @@ def code_fingerprint() -> str:
     for source in feature_sources():
         data = source.read_bytes()
         name = source.relative_to(root).as_posix() if source.is_relative_to(root) else source.name
+        if name in NOT_IN_KEY:
+            continue
         h.update(f"{name}:{len(data)}:".encode() + data)
     h.update(f"{PACKAGE}=={__version__}".encode())
     for library, version in LIBRARY_VERSIONS.items():
@@ -140,7 +154,7 @@ def _cache_key(path: Path, config: PipelineConfig, topic: str | None, annotation
         if f.is_file():
             st = f.stat()
             h.update(f"{f.relative_to(path) if path.is_dir() else f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
-    h.update(repr(config).encode())
+    h.update(repr((config.flow, config.region)).encode())  # the segmentation's parameters do not change the series
     h.update(str(topic).encode())
     if annotations is not None and annotations.is_file():
         h.update(annotations.read_bytes())
@@ -156,14 +170,31 @@ def extract(path: Path, config: PipelineConfig | None = None, topic: str | None 
     cached = cache_dir() / f"{key}.npz"
     if use_cache and cached.is_file():
         try:
-            return _load(cached, path)
+            return segment_series(_load(cached, path), config.segmentation)
         except (OSError, ValueError, KeyError):
             cached.unlink(missing_ok=True)
     features = _extract(path, config, topic, annotations, on_frame)
     if use_cache and not features.report.partial:
         cached.parent.mkdir(parents=True, exist_ok=True)
         _save(features, cached)
-    return features
+    return segment_series(features, config.segmentation)
+
+
+def segment_series(features: BagFeatures, config: SegmentationConfig) -> BagFeatures:
+    """The bag's segments cut from its V(t) series by a fresh segmentation stage, as the live node cuts them."""
+    segmenter = Segmenter(config)
+    segments: list[Segment] = []
+    processing: list[float] = []
+    ms = features.sample_ms
+    for i, (stamp, speed) in enumerate(zip(features.stamps.tolist(), features.speeds.tolist(), strict=True)):
+        t0 = time.perf_counter()
+        segment = segmenter.update(stamp, speed)
+        if segment is not None:
+            segments.append(segment)
+            processing.append(float(ms[i]) + (time.perf_counter() - t0) * 1e3 if i < len(ms) else 0.0)
+    counters = {k: v for k, v in features.counters.items() if not k.startswith("segmentation_")}
+    counters |= {f"segmentation_{k}": v for k, v in dataclasses.asdict(segmenter.counters).items()}
+    return dataclasses.replace(features, segments=segments, processing_ms=processing, counters=counters)
 
 
 def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None,
@@ -174,11 +205,10 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         name, _ = choose_image_topic(reader, path, topic)
         gt = read_annotations(reader)
         report = ReadReport(path)
-        pipeline = FeaturePipeline(config)
+        pipeline = FeaturePipeline(config)  # its flow and velocity stages; segments are cut by segment_series
         stamps: list[int] = []
         speeds: list[float] = []
-        segments: list[Segment] = []
-        processing: list[float] = []
+        sample_ms: list[float] = []
         origin: int | None = None
         frames = bad = converted = 0
         for frame in iter_frames(reader, name, report):
@@ -198,14 +228,13 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
                 report.unusable(str(err))
                 continue
             converted += 1
-            result = pipeline.update(frame.stamp_ns, gray)
-            if result is None or result.velocity is None:
+            flow = pipeline.flow.update(frame.stamp_ns, gray)
+            if flow is None:
                 continue
-            stamps.append(result.velocity.stamp_ns)
-            speeds.append(result.velocity.speed)
-            if result.segment is not None:
-                segments.append(result.segment)
-                processing.append((time.perf_counter() - t0) * 1e3)
+            sample = pipeline.velocity.update(flow.stamp_ns, flow.flow, flow.dt_s)
+            stamps.append(sample.stamp_ns)
+            speeds.append(sample.speed)
+            sample_ms.append((time.perf_counter() - t0) * 1e3)
     finally:
         reader.close()
     if origin is None:
@@ -216,36 +245,29 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
                        f"{report.conversion_error}")
     if annotations is not None:
         gt = read_csv(annotations, origin)
-    counters = {**{f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()},
-                **{f"segmentation_{k}": v for k, v in dataclasses.asdict(pipeline.segmenter.counters).items()}}
-    return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), segments,
-                       processing, gt, report, frames, bad, counters)
+    counters = {f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()}
+    return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), [], [], gt,
+                       report, frames, bad, counters, np.asarray(sample_ms, np.float32))
 
 
 def _save(f: BagFeatures, target: Path) -> None:
-    lengths = np.array([len(s.speeds) for s in f.segments], np.int64)
     meta = {"report": dataclasses.asdict(f.report) | {"path": str(f.report.path)}, "frames": f.frames,
             "bad_frames": f.bad_frames, "counters": f.counters,
-            "annotations": [dataclasses.asdict(a) for a in f.annotations],
-            "segments": [[s.start_ns, s.end_ns, s.sequence, s.ended_by_ns, s.sample_period_s] for s in f.segments]}
+            "annotations": [dataclasses.asdict(a) for a in f.annotations]}
     tmp = target.with_suffix(".tmp.npz")
-    np.savez(tmp, origin=np.int64(f.origin_ns), stamps=f.stamps, speeds=f.speeds, lengths=lengths,
-             seg_speeds=np.concatenate([s.speeds for s in f.segments]) if f.segments else np.zeros(0, np.float32),
-             processing=np.asarray(f.processing_ms, float), meta=np.array(json.dumps(meta)))
+    np.savez(tmp, origin=np.int64(f.origin_ns), stamps=f.stamps, speeds=f.speeds, sample_ms=f.sample_ms,
+             meta=np.array(json.dumps(meta)))
     tmp.replace(target)
 
 
 def _load(source: Path, path: Path) -> BagFeatures:
+    """The cached series (segments are cut from it by segment_series)."""
     with np.load(source, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
-        offsets = np.concatenate([[0], np.cumsum(z["lengths"])])
-        seg_speeds = z["seg_speeds"]
-        segments = [Segment(int(s[0]), int(s[1]), seg_speeds[offsets[i]:offsets[i + 1]].copy(), float(s[4]),
-                            int(s[2]), int(s[3])) for i, s in enumerate(meta["segments"])]
         report = ReadReport(**{**meta["report"], "path": path})
-        return BagFeatures(path, int(z["origin"]), z["stamps"].copy(), z["speeds"].copy(), segments,
-                           list(map(float, z["processing"])), [Annotation(**a) for a in meta["annotations"]],
-                           report, meta["frames"], meta["bad_frames"], meta["counters"])
+        return BagFeatures(path, int(z["origin"]), z["stamps"].copy(), z["speeds"].copy(), [], [],
+                           [Annotation(**a) for a in meta["annotations"]], report, meta["frames"],
+                           meta["bad_frames"], meta["counters"], z["sample_ms"].copy())
 
 
 def find_bags(inputs: list[Path]) -> list[Path]:

@@ -22,6 +22,7 @@ from carefulness_ros.core.segmentation import SegmentationConfig
 
 NS = 1_000_000_000
 T0 = 40 * NS + 123_456  # stamps as a camera gives them, not multiples of the period
+PAPER = SegmentationConfig(onset_lead_samples=0)  # movements start at the crossing: sample positions read plainly
 
 
 def series(speeds: list[float], hz: float = 15.0, t0: int = T0) -> tuple[np.ndarray, np.ndarray]:
@@ -36,7 +37,7 @@ def kinds(events: list) -> list[str]:
 def test_a_movement_gets_a_prefix_every_200_ms_after_half_a_second_then_its_final_segment() -> None:
     profile = [20.0 + i for i in range(30)]  # 30 samples above tau: a 2 s movement at 15 Hz
     stamps, speeds = series([0.0] * 5 + profile + [0.0] * 5)
-    events = early_events(stamps, speeds)
+    events = early_events(stamps, speeds, PAPER)
     assert isinstance(events[0], Cancellation) and events[0].start_ns == ANY_SERIES  # a fresh stage announces itself
     prefixes = [e for e in events if isinstance(e, Prefix)]
     # sample k of the movement is k/15 s in: the first at or after 0.5 s is k=8, then every 3 samples (200 ms)
@@ -53,7 +54,7 @@ def test_a_movement_gets_a_prefix_every_200_ms_after_half_a_second_then_its_fina
 
 def test_period_and_first_label_are_taken_from_the_config() -> None:
     stamps, speeds = series([0.0] * 3 + [30.0] * 40 + [0.0] * 3)
-    prefixes = [e for e in early_events(stamps, speeds, early=EarlyConfig(period_s=0.1, min_elapsed_s=1.0))
+    prefixes = [e for e in early_events(stamps, speeds, PAPER, early=EarlyConfig(period_s=0.1, min_elapsed_s=1.0))
                 if isinstance(e, Prefix)]
     elapsed = [p.elapsed_s for p in prefixes]
     assert elapsed[0] == pytest.approx(1.0, abs=1e-3)  # sample 15 is exactly 1 s in
@@ -64,7 +65,7 @@ def test_period_and_first_label_are_taken_from_the_config() -> None:
 
 def test_a_movement_shorter_than_the_first_label_leaves_no_trace_downstream() -> None:
     stamps, speeds = series([0.0] * 3 + [30.0] * 6 + [0.0] * 3)  # 0.4 s
-    assert kinds(early_events(stamps, speeds)) == ["Cancellation"]  # only the restart notice
+    assert kinds(early_events(stamps, speeds, PAPER)) == ["Cancellation"]  # only the restart notice
 
 
 @pytest.mark.parametrize(("case", "speeds", "stamp_of"), [
@@ -73,7 +74,7 @@ def test_a_movement_shorter_than_the_first_label_leaves_no_trace_downstream() ->
 ])
 def test_a_dropped_movement_ends_its_series_with_a_cancellation(case: str, speeds: list[float], stamp_of: int) -> None:
     stamps, v = series(speeds)
-    config = SegmentationConfig(max_duration_s=1.0) if case == "too long" else None
+    config = SegmentationConfig(onset_lead_samples=0, max_duration_s=1.0) if case == "too long" else PAPER
     events = early_events(stamps, v, config)
     assert kinds(events[1:]).count("Prefix") >= 2
     last = events[-1]
@@ -85,7 +86,7 @@ def test_a_dropped_movement_ends_its_series_with_a_cancellation(case: str, speed
 def test_a_gap_in_the_samples_cancels_the_open_movement() -> None:
     before_stamps, before = series([0.0] * 3 + [30.0] * 12)
     after_stamps, after = series([30.0] * 10 + [0.0] * 3, t0=int(before_stamps[-1]) + 2 * NS)  # 2 s gap
-    events = early_events(np.concatenate([before_stamps, after_stamps]), np.concatenate([before, after]))
+    events = early_events(np.concatenate([before_stamps, after_stamps]), np.concatenate([before, after]), PAPER)
     assert kinds(events) == ["Cancellation", "Prefix", "Prefix", "Cancellation"]
     assert events[-1].start_ns == int(before_stamps[3]) and events[-1].stamp_ns == int(after_stamps[0])
 
@@ -93,7 +94,7 @@ def test_a_gap_in_the_samples_cancels_the_open_movement() -> None:
 def test_stamps_jumping_backwards_cancel_the_open_movement() -> None:
     s1, v1 = series([0.0] * 3 + [30.0] * 12)
     s2, v2 = series([0.0] * 3 + [30.0] * 20 + [0.0] * 2, t0=T0 - 100 * NS)  # a bag looped
-    events = early_events(np.concatenate([s1, s2]), np.concatenate([v1, v2]))
+    events = early_events(np.concatenate([s1, s2]), np.concatenate([v1, v2]), PAPER)
     cancel = events[3]
     assert isinstance(cancel, Cancellation) and cancel.start_ns == int(s1[3]) and cancel.stamp_ns == int(s2[0])
     assert isinstance(events[-1], FinalSegment) and events[-1].segment.start_ns == int(s2[3])
@@ -103,7 +104,7 @@ def test_a_hole_in_the_sampling_skips_labels_instead_of_catching_up() -> None:
     stamps, speeds = series([0.0] * 3 + [30.0] * 40 + [0.0] * 3)
     keep = np.ones(len(stamps), bool)
     keep[3 + 9: 3 + 15] = False  # samples 9..14 of the movement lost (0.4 s, under max_gap_s)
-    prefixes = [e for e in early_events(stamps[keep], speeds[keep]) if isinstance(e, Prefix)]
+    prefixes = [e for e in early_events(stamps[keep], speeds[keep], PAPER) if isinstance(e, Prefix)]
     ticks = [round(p.elapsed_s * 15) for p in prefixes]
     assert ticks[:4] == [8, 15, 17, 20]  # 0.733 and 0.933 s were not seen; 1.0 s (sample 15) is the next one
 
@@ -137,7 +138,7 @@ def test_offline_labels_of_a_session_end_every_series() -> None:
     for _ in range(12):
         speeds += [0.0] * int(rng.integers(3, 10)) + list(rng.uniform(10, 60, int(rng.integers(4, 40))))
     stamps, v = series([*speeds, 0.0])  # ends at rest (a stream cut mid-movement leaves its series open)
-    events = early_events(stamps, v, SegmentationConfig(max_duration_s=2.0))
+    events = early_events(stamps, v, SegmentationConfig(onset_lead_samples=0, max_duration_s=2.0))
     labels = early_labels(events, lambda s: ("C", 0.9) if len(s) % 2 else ("NC", 0.2))
     finals = {e.segment.start_ns for e in events if isinstance(e, FinalSegment)}
     by_start: dict[int, list] = {}
@@ -156,3 +157,13 @@ def test_offline_labels_of_a_session_end_every_series() -> None:
 def test_out_of_range_timing_is_refused(bad: dict[str, float]) -> None:
     with pytest.raises(ConfigError):
         EarlyConfig(**bad)
+
+
+def test_with_the_default_lead_in_every_prefix_starts_where_the_final_segment_starts() -> None:
+    stamps, speeds = series([0.0] * 5 + [30.0] * 30 + [0.0] * 5)
+    events = early_events(stamps, speeds)  # default segmentation: two samples of lead-in
+    prefixes = [e for e in events if isinstance(e, Prefix)]
+    final = events[-1]
+    assert isinstance(final, FinalSegment) and final.segment.start_ns == int(stamps[3])
+    assert prefixes and all(p.start_ns == int(stamps[3]) for p in prefixes)
+    assert prefixes[0].elapsed_s == pytest.approx(8 / 15, abs=1e-3)  # elapsed counts from the lead-in

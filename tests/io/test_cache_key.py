@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from carefulness_ros.core.pipeline import PipelineConfig
@@ -32,6 +33,7 @@ def test_the_hashed_sources_are_the_stages_and_what_reads_the_bags() -> None:
             "io/extract.py", "io/images.py", "io/bags.py"} <= names
     # nothing downstream of the features, nor the renderer of synthetic bags, nor ROS
     assert not {n for n in names if n.startswith(("ml/", "cli/", "eval/", "ros/", "core/synth/", "benchmark/"))}
+    assert extract.NOT_IN_KEY == ("core/segmentation.py",)  # cut anew from the series on every extract
 
 
 def test_a_changed_stage_source_misses_and_an_unchanged_one_hits(tmp_path: Path, tiny_bag: Path,
@@ -53,7 +55,11 @@ def test_a_changed_stage_source_misses_and_an_unchanged_one_hits(tmp_path: Path,
         assert key() == before  # the same tree, the same key
         velocity = tmp_path / "core" / "velocity.py"
         velocity.write_bytes(velocity.read_bytes().replace(b"def update", b"def  update", 1))
-        assert key() != before
+        changed = key()
+        assert changed != before
+        segmentation = tmp_path / "core" / "segmentation.py"
+        segmentation.write_bytes(segmentation.read_bytes().replace(b"def update", b"def  update", 1))
+        assert key() == changed  # segments are not cached: their code is no part of the key
     finally:
         extract.code_fingerprint.cache_clear()
 
@@ -109,3 +115,25 @@ def test_a_changed_stage_is_recomputed_not_read_from_the_cache(tmp_path: Path, t
     assert not changed["hit"]
     assert changed["peak"] == pytest.approx(2 * float(first["peak"]))  # type: ignore[arg-type]
     assert len(list((tmp_path / "cache").glob("*.npz"))) == 2
+
+
+def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cache(
+        tmp_path: Path, tiny_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from carefulness_ros.core.segmentation import SegmentationConfig
+
+    monkeypatch.setenv("CAREFULNESS_CACHE", str(tmp_path / "cache"))
+    first = extract.extract(tiny_bag)
+    assert len(first.segments) == 1 and len(list((tmp_path / "cache").glob("*.npz"))) == 1
+    for segmentation in (SegmentationConfig(), SegmentationConfig(tau=400.0), SegmentationConfig(onset_lead_samples=0)):
+        config = PipelineConfig(segmentation=segmentation)
+        cached = extract.extract(tiny_bag, config)
+        fresh = extract.extract(tiny_bag, config, use_cache=False)
+        assert len(list((tmp_path / "cache").glob("*.npz"))) == 1  # the same series served every configuration
+        assert [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in cached.segments] == \
+            [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in fresh.segments]
+        assert cached.counters == fresh.counters and len(cached.processing_ms) == len(cached.segments)
+    assert extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(tau=400.0))).segments == []
+    lead, paper = (extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(onset_lead_samples=n)))
+                   for n in (2, 0))
+    assert lead.segments[0].start_ns < paper.segments[0].start_ns == int(first.stamps[
+        np.searchsorted(first.stamps, paper.segments[0].start_ns)])
