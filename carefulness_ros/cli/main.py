@@ -147,4 +147,14 @@ def _path_problem(err: OSError) -> str:
 
 
 def main() -> None:
-    sys.exit(run())
+    status: int | str | None
+    try:
+        try:
+            status = run()
+        except SystemExit as done:  # --help and usage errors: argparse has printed, the flush below is still due
+            status = done.code
+        sys.stdout.flush()  # inside the try: a reader that went away is found here, not at interpreter exit
+    except BrokenPipeError:  # `carefulness ... | head`: the reader has all it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's own flush is silent
+        status = 141  # what a shell reports for a command ended by SIGPIPE
+    sys.exit(status)

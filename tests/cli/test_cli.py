@@ -81,3 +81,29 @@ def test_run_gives_the_classifier_the_model_for_its_flow_method(argv: list[str],
         assert given["model"].endswith(model)
     assert dict(options.node_params.get("optical_flow", [])).get("flow.method") == (
         "dis" if "dis" in argv else None)
+
+
+# a command's output longer than any pipe buffer (argparse's own --help swallows a broken pipe by itself)
+_LONG_OUTPUT = """
+from carefulness_ros.cli import main as m
+def long_report(argv=None):
+    for i in range(20000):
+        print("line", i, "of a long report")
+    return 0
+m.run = long_report
+m.main()
+"""
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly() -> None:
+    """`carefulness ... | head`: no BrokenPipeError traceback, the shell's SIGPIPE status."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _LONG_OUTPUT], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.readline()
+    proc.stdout.close()  # like head after its lines
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
