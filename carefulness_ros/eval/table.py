@@ -52,6 +52,11 @@ def format_table(results: dict[str, Any]) -> str:
             p = m.get("p_value")
             lines.append(f"{metric:<6} median C {m['C']['median']}  NC {m['NC']['median']}  "
                          f"rank-test p = {'-' if p is None else f'{p:.2g}'}")
+    cal = results.get("calibration", {})
+    if cal.get("ece") is not None:
+        lines.append(f"calibration of p_careful: expected calibration error {cal['ece']:.3f} over {cal['n']} "
+                     "transports (10 bins; the report draws the reliability diagram)")
+    lines += _early_lines(results.get("early_recognition", {}))
     present = [s for s in results.get("per_scenario", {}) if s in PAPER]
     if present:
         lines += ["", "the paper (online, Lastrico et al. Sec. 4):"]
@@ -60,3 +65,17 @@ def format_table(results: dict[str, Any]) -> str:
             lines.append(f"  {s:<16} F1(NC) {100 * p['f1']:.1f}%  other movements NC {100 * p['other_nc']:.1f}%  "
                          f"recognition time {p['time']} ms (median)")
     return "\n".join(lines)
+
+
+def _early_lines(early: dict[str, Any]) -> list[str]:
+    """Provisional-label accuracy against time since onset and fraction of the movement seen."""
+    by_time, by_fraction = early.get("by_time_since_onset_s", {}), early.get("by_fraction_seen", {})
+    if not by_time and not by_fraction:
+        return []
+
+    def cell(c: dict[str, Any]) -> str:
+        return "-" if c.get("accuracy") is None else f"{100 * c['accuracy']:.1f}% ({c['of_final']:.2f})"
+
+    return ["", "early recognition: accuracy (of the final label's) on the detected transports",
+            "  since onset   " + "  ".join(f"{t} s {cell(c)}" for t, c in by_time.items()),
+            "  movement seen " + "  ".join(f"{100 * float(f):.0f}% {cell(c)}" for f, c in by_fraction.items())]

@@ -71,6 +71,14 @@ def test_known_confusion_matrix_end_to_end() -> None:
     assert "all" in format_table(r)
 
 
+def test_the_table_prints_the_calibration_error_and_the_early_recognition() -> None:
+    r = _case()
+    r["early_recognition"]["by_fraction_seen"]["0.5"] = {"n": 5, "accuracy": 0.6, "of_final": 1.0}
+    table = format_table(r)
+    assert f"expected calibration error {r['calibration']['ece']:.3f} over 5 transports" in table
+    assert "50% 60.0% (1.00)" in table and "0.5 s -" in table  # a time nobody reached stays a dash
+
+
 def test_json_schema_fields(tmp_path: Path) -> None:
     r = _case()
     for key in ("transports.total", "transports.detected", "classification.accuracy", "classification.f1",
