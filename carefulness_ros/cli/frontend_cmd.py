@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from carefulness_ros.cli.args import positive_int
+from carefulness_ros.cli.front_end_args import add_params_argument, read_params, with_flow_method
 
 
 def add_parser(sub: Any) -> None:
@@ -23,8 +24,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="annotated bags, or directories holding bags")
     p.add_argument("--front-end", choices=FRONT_ENDS, default="default",
                    help="named front-end configuration to score (default: %(default)s; paper: the paper's rule)")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
-                   help="optical flow to compute (default: %(default)s)")
+    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
+                   help="optical flow to compute (default: the parameter file's, else farneback)")
+    add_params_argument(p, "override the named front end's")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the figures as JSON")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
                    help="write V(t) beside the true image speed for a few transports")
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         bags = find_bags(args.bags)
     except BagError as err:
         raise UserError(str(err)) from err
-    config = front_end(args.front_end, args.flow_method)
+    config = with_flow_method(read_params(args.params, front_end(args.front_end)), args.flow_method)
     scores, problems = score_bags(bags, config, workers=args.workers)
     for line in problems:
         print(f"skipped: {line}")

@@ -58,3 +58,15 @@ def test_a_bag_without_annotations_is_one_clear_line(tmp_path: Path) -> None:
     assert result.returncode == 1
     assert "no ground truth" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_frontend_takes_the_parameter_file_the_nodes_take(short_bag: Path, tmp_path: Path) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("segmentation:\n  ros__parameters:\n    segmentation.tau: 400.0\n")
+    out = tmp_path / "fe.json"
+    result = cli("frontend", str(short_bag), "--params", str(params), "--json", str(out), "--workers", "1")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(out.read_text())["front_end"]["detected"] == 0  # no hand is faster than 400 px/s
+    params.write_text("segmentation:\n  ros__parameters:\n    segmentation.tau: fast\n")
+    result = cli("frontend", str(short_bag), "--params", str(params), "--workers", "1")
+    assert result.returncode == 2 and "segmentation.tau" in result.stderr and "Traceback" not in result.stderr
