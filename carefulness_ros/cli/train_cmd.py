@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +26,13 @@ OTHER_WEIGHT = 0.5
 # (83.1% at 1), accuracy with half of each movement seen 50.0% -> 71.7%.
 PREFIX_WEIGHT = 0.5
 CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, without importing torch here
-CALIBRATION = "validation"
+# Measured on the 14 paper training subjects, 5 seeds (each holds out 3 subjects; 959 held-out transports pooled,
+# each seed's model with its own calibration): ECE (10 bins) 0.049 without a temperature, 0.051 with T fitted on
+# the one validation subject, 0.036 cross-fitted over 5 folds (a perfectly calibrated p_careful scores 0.028 on
+# that many); accuracy unchanged (T never changes a label). The learning curve keeps the validation fit: its many
+# runs would cost K extra trainings each.
+CALIBRATION = "crossfit"
+CURVE_CALIBRATION = "validation"
 CALIBRATION_FOLDS = 5
 
 
@@ -73,7 +79,8 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", choices=CALIBRATIONS, default=None,
                    help="where the temperature that calibrates p_careful is fitted: none; validation (the "
                    "validation transports); crossfit (out-of-fold predictions of --calibration-folds extra "
-                   f"models over the training and validation subjects) (default: {CALIBRATION})")
+                   f"models over the training and validation subjects) (default: train {CALIBRATION}, falling back "
+                   f"to validation when the subjects are too few for the folds; learning-curve {CURVE_CALIBRATION})")
     p.add_argument("--calibration-folds", type=int, default=CALIBRATION_FOLDS, metavar="K",
                    help=f"folds of --calibration crossfit, each one extra training (default {CALIBRATION_FOLDS})")
     p.add_argument("--no-calibration", action="store_true", help="the same as --calibration none")
@@ -84,9 +91,9 @@ def add_parser(sub: Any) -> None:
         "train", help="train the BiLSTM on bags (synthetic or your own recordings)",
         description="Extract V(t) segments from the bags with exactly the live nodes' stage code, match them to "
         "annotated transports (a segment covering >= 50% of a transport's span), and train the paper's BiLSTM "
-        "(Adam, BCE, exponential LR decay, batch 30, early stopping with patience 5). A temperature fitted on the "
-        "validation split calibrates p_careful. Extracted sequences are cached, so retraining does not recompute "
-        "optical flow.")
+        "(Adam, BCE, exponential LR decay, batch 30, early stopping with patience 5). A temperature calibrates "
+        "p_careful, cross-fitted by default over the training subjects (--calibration). Extracted sequences are "
+        "cached, so retraining does not recompute optical flow.")
     _add_data_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="model path prefix, e.g. models/my_lab")
     p.add_argument("--split", choices=("subject", "random"), default="subject",
@@ -185,7 +192,7 @@ def _init_model(args: argparse.Namespace) -> LoadedModel | None:
     return model
 
 
-def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
+def _configs(args: argparse.Namespace, split: str, default: str = CALIBRATION) -> tuple[Any, Any]:
     from carefulness_ros.ml.model import ModelConfig
     from carefulness_ros.ml.train import TrainConfig
 
@@ -193,7 +200,7 @@ def _configs(args: argparse.Namespace, split: str) -> tuple[Any, Any]:
                                other_weight=args.other_weight, prefix_augment=args.prefix_augment,
                                prefix_weight=args.prefix_weight,
                                refit_normalization=args.refit_normalization,
-                               calibration="none" if args.no_calibration else args.calibration or CALIBRATION,
+                               calibration="none" if args.no_calibration else args.calibration or default,
                                calibration_folds=args.calibration_folds)
     model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
     return train_config, model_config
@@ -206,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
     from carefulness_ros.io.params_file import config_to_dict
     from carefulness_ros.ml.prefixes import prefix_accuracy
     from carefulness_ros.ml.store import save_model
-    from carefulness_ros.ml.train import split_samples, train
+    from carefulness_ros.ml.train import crossfit_folds, split_samples, train
 
     torch.set_num_threads(1)
     config = _pipeline_config(args)  # a bad --params file fails here, before any work
@@ -221,6 +228,12 @@ def run(args: argparse.Namespace) -> int:
               | {"other_NC": sum(not s.is_transport for s in part)}
               for name, part in (("train", train_set), ("validation", val_set), ("test", test_set))}
     print("split:", json.dumps(counts))
+    if args.calibration is None and train_config.calibration == "crossfit":
+        try:
+            crossfit_folds(train_set + val_set, train_config)
+        except ValueError as err:  # a default the user did not ask for must not stop the training
+            print(f"carefulness train: {err}; fitting the temperature on the validation split instead")
+            train_config = replace(train_config, calibration="validation")
     try:
         result = train(train_set, val_set, test_set, train_config, model_config, init=init)
     except ValueError as err:  # e.g. too few subjects for the calibration folds
@@ -302,7 +315,7 @@ def run_curve(args: argparse.Namespace) -> int:
         order = list(subjects)
         random.Random(args.seed).shuffle(order)
         test_subjects = set(order[:args.test_count])
-    train_config, model_config = _configs(args, "random")
+    train_config, model_config = _configs(args, "random", CURVE_CALIBRATION)
     pool = [s for s in samples if s.subject not in test_subjects]
     test = [s for s in samples if s.subject in test_subjects]
     try:
