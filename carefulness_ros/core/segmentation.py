@@ -31,10 +31,11 @@ class SegmentationConfig:
                                   "for V to fall below tau [s]", 1.0, 600.0)
     sample_period_s: float = field(1.0 / 15.0, "Nominal period of the feature series [s]", 0.001, 1.0)
     onset_lead_samples: int = field(
-        2, "Rest samples just before V rises above tau that are counted as the movement's first samples: the "
-        "front end sees a movement only once its image speed clears the moving-region thresholds, about two "
-        "samples after it began (measured on the training subjects); the 1 s rule and max_duration_s still "
-        "apply from the crossing of tau. 0 is the paper's rule", 0, 15)
+        1, "Rest samples just before V rises above tau that are counted as the movement's first samples: the "
+        "front end sees a movement only once its image speed clears the moving-region thresholds, a median "
+        "120 ms after it began on the training subjects (one sample back halves that and keeps the C/NC "
+        "duration ratio within 3 % of the ideal front end's; two overshoot the ratio); the 1 s rule and "
+        "max_duration_s still apply from the crossing of tau. 0 is the paper's rule", 0, 15)
     wait_for_rest: bool = field(True, "After a start, reset or gap, ignore a movement already under way until "
                                 "V has fallen below tau once (so a restarted stage never emits half a movement)")
 

@@ -159,9 +159,9 @@ def test_out_of_range_timing_is_refused(bad: dict[str, float]) -> None:
         EarlyConfig(**bad)
 
 
-def test_with_the_default_lead_in_every_prefix_starts_where_the_final_segment_starts() -> None:
+def test_with_a_lead_in_every_prefix_starts_where_the_final_segment_starts() -> None:
     stamps, speeds = series([0.0] * 5 + [30.0] * 30 + [0.0] * 5)
-    events = early_events(stamps, speeds)  # default segmentation: two samples of lead-in
+    events = early_events(stamps, speeds, SegmentationConfig(onset_lead_samples=2))
     prefixes = [e for e in events if isinstance(e, Prefix)]
     final = events[-1]
     assert isinstance(final, FinalSegment) and final.segment.start_ns == int(stamps[3])

@@ -99,12 +99,12 @@ def test_asymmetry_is_peak_index_over_length() -> None:
 
 def test_the_lead_in_moves_the_start_back_over_the_rest_samples_before_the_crossing() -> None:
     v = series((10, 0.1), (20, 30.0), (5, 0.1))
-    (segment,) = feed(Segmenter(), v)  # default: two samples of lead-in
+    (segment,) = feed(Segmenter(SegmentationConfig(onset_lead_samples=2)), v)
     assert segment.start_ns == 8 * P and segment.end_ns == 30 * P
     assert segment.speeds.tolist()[:3] == pytest.approx([0.1, 0.1, 30.0])
     assert len(segment.speeds) == 22
-    (three,) = feed(Segmenter(SegmentationConfig(onset_lead_samples=3)), v)
-    assert three.start_ns == 7 * P
+    (one,) = feed(Segmenter(), v)  # the default: one sample
+    assert one.start_ns == 9 * P and len(one.speeds) == 21
 
 
 def test_the_one_second_rule_still_counts_from_the_crossing() -> None:
@@ -114,10 +114,11 @@ def test_the_one_second_rule_still_counts_from_the_crossing() -> None:
 
 
 def test_the_lead_in_never_takes_samples_of_the_previous_movement_or_across_a_gap() -> None:
-    first, second = feed(Segmenter(), series((5, 0.0), (20, 30.0), (1, 0.1), (20, 30.0), (3, 0.0)))
+    lead = SegmentationConfig(onset_lead_samples=2)
+    first, second = feed(Segmenter(lead), series((5, 0.0), (20, 30.0), (1, 0.1), (20, 30.0), (3, 0.0)))
     assert first.start_ns == 3 * P and first.end_ns == 25 * P
     assert second.start_ns == 26 * P  # sample 25 ended the first movement: no lead-in
-    segmenter = Segmenter()
+    segmenter = Segmenter(lead)
     feed(segmenter, series((5, 0.0), (1, 0.0)))
     # 2 s without samples, then one rest sample and a movement: only the sample after the gap leads in
     out = feed(segmenter, series((1, 0.0), (20, 30.0), (2, 0.0)), start_index=6 + 30)
@@ -125,5 +126,6 @@ def test_the_lead_in_never_takes_samples_of_the_previous_movement_or_across_a_ga
 
 
 def test_a_broken_sample_is_no_lead_in() -> None:
-    out = feed(Segmenter(), [0.0, 0.0, float("nan"), *series((20, 30.0), (2, 0.0))])
+    lead = Segmenter(SegmentationConfig(onset_lead_samples=2))
+    out = feed(lead, [0.0, 0.0, float("nan"), *series((20, 30.0), (2, 0.0))])
     assert len(out) == 1 and out[0].start_ns == 3 * P and len(out[0].speeds) == 20
