@@ -153,6 +153,8 @@ def split_samples(samples: Sequence[Sample], config: TrainConfig) -> tuple[list[
         rng.shuffle(group)
         n_train = round(len(group) * config.train_fraction)
         n_val = round(len(group) * config.val_fraction)
+        if n_val == 0 and config.val_fraction > 0 and len(group) >= 2:
+            n_train, n_val = min(n_train, len(group) - 1), 1  # a few sessions of a new lab still validate
         train += group[:n_train]
         val += group[n_train:n_train + n_val]
         test += group[n_train + n_val:]

@@ -217,3 +217,16 @@ def test_loss_weights_of_other_and_prefix_examples() -> None:
     assert _weights([s, s], config) is None  # plain transports: the paper's unweighted mean
     w = _weights([s, reach, prefix(s, 0.5), prefix(reach, 0.5)], config)
     assert w is not None and w.tolist() == [1.0, 0.5, 0.25, 0.125]
+
+
+def test_a_random_split_of_very_few_sequences_still_has_a_validation_set() -> None:
+    """Two transports of each class and two reaches (a first session of a new lab): 8 % rounds to none."""
+    from carefulness_ros.ml.train import split_samples
+
+    data = [Sample(np.arange(10, dtype=np.float32), label, "s", "shelves", "b") for label in ("C", "C", "NC", "NC")]
+    data += [Sample(np.arange(10, dtype=np.float32), "NC", "s", "shelves", "b", "reach") for _ in range(2)]
+    train_set, val_set, test_set = split_samples(data, TrainConfig(split="random", seed=0))
+    assert len(val_set) == 3 and len(train_set) == 3 and test_set == []  # one of each group validates
+    assert sorted(s.label for s in val_set if s.is_transport) == ["C", "NC"]
+    big = [Sample(np.arange(10, dtype=np.float32), label, "s", "shelves", "b") for label in ("C", "NC") * 50]
+    assert [len(p) for p in split_samples(big, TrainConfig(split="random", seed=0))] == [72, 8, 20]  # unchanged
