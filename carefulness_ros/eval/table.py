@@ -74,7 +74,10 @@ def _early_lines(early: dict[str, Any]) -> list[str]:
         return []
 
     def cell(c: dict[str, Any]) -> str:
-        return "-" if c.get("accuracy") is None else f"{100 * c['accuracy']:.1f}% ({c['of_final']:.2f})"
+        if c.get("accuracy") is None:
+            return "-"
+        ratio = c.get("of_final")  # None when the final labels are all wrong
+        return f"{100 * c['accuracy']:.1f}%" + ("" if ratio is None else f" ({ratio:.2f})")
 
     return ["", "early recognition: accuracy (of the final label's) on the detected transports",
             "  since onset   " + "  ".join(f"{t} s {cell(c)}" for t, c in by_time.items()),

@@ -77,6 +77,8 @@ def test_the_table_prints_the_calibration_error_and_the_early_recognition() -> N
     table = format_table(r)
     assert f"expected calibration error {r['calibration']['ece']:.3f} over 5 transports" in table
     assert "50% 60.0% (1.00)" in table and "0.5 s -" in table  # a time nobody reached stays a dash
+    r["early_recognition"]["by_fraction_seen"]["0.5"] = {"n": 5, "accuracy": 0.2, "of_final": None}
+    assert "50% 20.0%  75%" in format_table(r)  # no ratio when every final label was wrong
 
 
 def test_json_schema_fields(tmp_path: Path) -> None:
