@@ -74,8 +74,9 @@ def test_the_graph_labels_the_movement_under_way_and_cancels_the_aborted_one(ran
         h.spin_until(lambda: False, 0.3)  # nothing more may come
 
     assert len(final) == 1 and final[0].status == CarefulnessLabel.FINAL
-    assert final[0].elapsed == pytest.approx(30 / 15, abs=1e-3)
-    first_start, second_start = int(stamps[5]), int(stamps[40])
+    # each movement starts one sample before its crossing of tau (segmentation.onset_lead_samples, default 1)
+    assert final[0].elapsed == pytest.approx(31 / 15, abs=1e-3)
+    first_start, second_start = int(stamps[4]), int(stamps[39])
     provisional = [m for m in early if m.status == CarefulnessLabel.PROVISIONAL]
     # sample k of a movement is k/15 s in: the first label at 0.533 s (k=8), then every 200 ms (3 samples)
     assert [(time_ns(m.segment_start), round(m.elapsed * 15)) for m in provisional] == \
@@ -121,8 +122,8 @@ def test_a_restarted_segmentation_node_ends_the_series_it_left_open(random_model
         feed(h, pub, successor, stamps[5 + 15: 5 + 16], speeds[5 + 15: 5 + 16])
         assert h.spin_until(lambda: len(early) == 4)
     cancel = early[-1]
-    assert cancel.status == CarefulnessLabel.CANCELLED and time_ns(cancel.segment_start) == int(stamps[5])
-    assert cancel.elapsed == pytest.approx(15 / 15, abs=1e-3)
+    assert cancel.status == CarefulnessLabel.CANCELLED and time_ns(cancel.segment_start) == int(stamps[4])
+    assert cancel.elapsed == pytest.approx(16 / 15, abs=1e-3)  # from the lead-in sample to the last one seen
 
 
 def test_changing_the_segmentation_parameters_mid_movement_cancels_its_series(random_model: Path) -> None:
@@ -138,7 +139,7 @@ def test_changing_the_segmentation_parameters_mid_movement_cancels_its_series(ra
         assert segmentation.set_parameters([Parameter("segmentation.tau", Parameter.Type.DOUBLE, 6.0)])[0].successful
         feed(h, pub, segmentation, stamps[15:16], speeds[15:16])
         assert h.spin_until(lambda: len(early) == 2)
-    assert early[-1].status == CarefulnessLabel.CANCELLED and time_ns(early[-1].segment_start) == int(stamps[5])
+    assert early[-1].status == CarefulnessLabel.CANCELLED and time_ns(early[-1].segment_start) == int(stamps[4])
 
 
 def test_early_timing_parameters_are_declared_with_descriptions_and_ranges() -> None:

@@ -215,8 +215,9 @@ def test_segmentation_node_emits_movements_when_they_end() -> None:
         h.spin_until(lambda: False, 0.3)
         assert len(out) == 1
         seg = out[0]
-        assert len(seg.speed) == 20 and seg.sequence == 1
+        assert len(seg.speed) == 21 and seg.sequence == 1  # 20 above tau and one sample of lead-in before them
         assert (seg.header.stamp.sec * NS + seg.header.stamp.nanosec) == 25 * NS // 15
+        assert seg.start.sec * NS + seg.start.nanosec == 4 * NS // 15
 
 
 def test_classifier_node_labels_a_segment_with_the_ending_stamp(random_model: Path) -> None:
