@@ -191,7 +191,8 @@ def segment_series(features: BagFeatures, config: SegmentationConfig) -> BagFeat
         segment = segmenter.update(stamp, speed)
         if segment is not None:
             segments.append(segment)
-            processing.append(float(ms[i]) + (time.perf_counter() - t0) * 1e3 if i < len(ms) else 0.0)
+            frame_ms = float(ms[i]) if i < len(ms) else 0.0  # features built without timings have none
+            processing.append(frame_ms + (time.perf_counter() - t0) * 1e3)
     counters = {k: v for k, v in features.counters.items() if not k.startswith("segmentation_")}
     counters |= {f"segmentation_{k}": v for k, v in dataclasses.asdict(segmenter.counters).items()}
     return dataclasses.replace(features, segments=segments, processing_ms=processing, counters=counters)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -12,14 +11,6 @@ import torch
 from carefulness_ros.ml.model import CarefulnessBiLSTM
 from carefulness_ros.ml.store import LoadedModel
 from carefulness_ros.ml.train import Sample, TrainConfig, crossfit_folds, split_samples, train
-
-
-@pytest.fixture(autouse=True)
-def _one_thread() -> Iterator[None]:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _subjects(n: int, per_subject: int, seed: int, flip: float = 0.0) -> list[Sample]:
