@@ -38,12 +38,18 @@ class FeaturePipeline:
     def accepts(self, stamp_ns: int) -> bool:
         return self.flow.accepts(stamp_ns)
 
-    def update(self, stamp_ns: int, image: np.ndarray) -> FrameResult | None:
-        """Feed one frame; returns the velocity sample (and a finished segment) when one is produced."""
+    def sample(self, stamp_ns: int, image: np.ndarray) -> VelocitySample | None:
+        """Flow and velocity only: the V(t) sample of this frame, when its flow pair is complete."""
         flow = self.flow.update(stamp_ns, image)
         if flow is None:
             return None
-        sample = self.velocity.update(flow.stamp_ns, flow.flow, flow.dt_s)
+        return self.velocity.update(flow.stamp_ns, flow.flow, flow.dt_s)
+
+    def update(self, stamp_ns: int, image: np.ndarray) -> FrameResult | None:
+        """Feed one frame; returns the velocity sample (and a finished segment) when one is produced."""
+        sample = self.sample(stamp_ns, image)
+        if sample is None:
+            return None
         return FrameResult(sample, self.segmenter.update(sample.stamp_ns, sample.speed))
 
     def reset(self) -> None:

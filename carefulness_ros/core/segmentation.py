@@ -148,7 +148,7 @@ class Segmenter:
         segment = self._open
         if segment is None:
             if moving:
-                lead = list(self._rest) if c.onset_lead_samples else []
+                lead = list(self._rest)  # empty when onset_lead_samples is 0 (_remember_rest keeps none)
                 self._rest.clear()
                 stamps = [s for s, _ in lead] + [stamp_ns]
                 self._open = _Open(start_ns=stamps[0], crossed_ns=stamp_ns, stamps=stamps,

@@ -206,7 +206,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         name, _ = choose_image_topic(reader, path, topic)
         gt = read_annotations(reader)
         report = ReadReport(path)
-        pipeline = FeaturePipeline(config)  # its flow and velocity stages; segments are cut by segment_series
+        pipeline = FeaturePipeline(config)  # flow and velocity; segments are cut by segment_series
         stamps: list[int] = []
         speeds: list[float] = []
         sample_ms: list[float] = []
@@ -229,10 +229,9 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
                 report.unusable(str(err))
                 continue
             converted += 1
-            flow = pipeline.flow.update(frame.stamp_ns, gray)
-            if flow is None:
+            sample = pipeline.sample(frame.stamp_ns, gray)
+            if sample is None:
                 continue
-            sample = pipeline.velocity.update(flow.stamp_ns, flow.flow, flow.dt_s)
             stamps.append(sample.stamp_ns)
             speeds.append(sample.speed)
             sample_ms.append((time.perf_counter() - t0) * 1e3)
