@@ -53,6 +53,17 @@ class VelocitySample:
     speed: float  # V = sqrt(s^2 + dt^2), s = the region's speed (region_speed; sqrt(u^2 + v^2) when signed)
     dt_s: float
     moving_fraction: float
+    # where the region lies and how big it is, as fractions of the image width / height (0 when at rest):
+    # what the image says about the person's distance and the target place (a classifier may read them)
+    centroid_x: float = 0.0
+    centroid_y: float = 0.0
+    extent_x: float = 0.0  # the width of the region's bounding box
+    extent_y: float = 0.0
+
+    @property
+    def geometry(self) -> tuple[float, float, float, float, float]:
+        """(moving_fraction, centroid_x, centroid_y, extent_x, extent_y)."""
+        return (self.moving_fraction, self.centroid_x, self.centroid_y, self.extent_x, self.extent_y)
 
 
 @dataclass
@@ -109,14 +120,15 @@ class VelocityStage:
         area = int(cv2.countNonZero(mask))
         fraction = area / mask.size
         u = v = s = 0.0
+        geometry = (0.0, 0.0, 0.0, 0.0)
         self._was_moving = area > 0 and fraction >= c.min_area_fraction
         if self._was_moving:
             u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2])
             s = self._region_speed(flow, mask, u, v)
+            geometry = _geometry(mask, area)
         else:
             fraction = 0.0
-        return VelocitySample(stamp_ns=stamp_ns, u=u, v=v, speed=tangential_velocity(s, 0.0, dt_s), dt_s=dt_s,
-                              moving_fraction=fraction)
+        return VelocitySample(stamp_ns, u, v, tangential_velocity(s, 0.0, dt_s), dt_s, fraction, *geometry)
 
     def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float) -> float:
         c = self.config
@@ -132,3 +144,11 @@ class VelocityStage:
     def reset(self) -> None:
         """Forget whether the previous sample was moving."""
         self._was_moving = False
+
+
+def _geometry(mask: np.ndarray, area: int) -> tuple[float, float, float, float]:
+    """Centroid (x, y) and bounding-box extent (x, y) of a non-empty mask, as fractions of the image size."""
+    height, width = mask.shape
+    moments = cv2.moments(mask, binaryImage=True)
+    _, _, w, h = cv2.boundingRect(mask)
+    return (moments["m10"] / area / width, moments["m01"] / area / height, w / width, h / height)

@@ -62,6 +62,8 @@ class BagFeatures:
     counters: dict[str, int] = field(default_factory=dict)
     # per velocity sample: the time its frame took in conversion, flow and velocity [ms]
     sample_ms: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    # per velocity sample: the moving region's VelocitySample.geometry (area fraction, centroid, extent)
+    geometry: np.ndarray = field(default_factory=lambda: np.zeros((0, 5), np.float32))
 
     @property
     def duration_s(self) -> float:
@@ -210,6 +212,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         stamps: list[int] = []
         speeds: list[float] = []
         sample_ms: list[float] = []
+        geometry: list[tuple[float, ...]] = []
         origin: int | None = None
         frames = bad = converted = 0
         for frame in iter_frames(reader, name, report):
@@ -234,6 +237,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
                 continue
             stamps.append(sample.stamp_ns)
             speeds.append(sample.speed)
+            geometry.append(sample.geometry)
             sample_ms.append((time.perf_counter() - t0) * 1e3)
     finally:
         reader.close()
@@ -247,7 +251,8 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         gt = read_csv(annotations, origin)
     counters = {f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()}
     return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), [], [], gt,
-                       report, frames, bad, counters, np.asarray(sample_ms, np.float32))
+                       report, frames, bad, counters, np.asarray(sample_ms, np.float32),
+                       np.asarray(geometry, np.float32).reshape(-1, 5))
 
 
 def _save(f: BagFeatures, target: Path) -> None:
@@ -256,7 +261,7 @@ def _save(f: BagFeatures, target: Path) -> None:
             "annotations": [dataclasses.asdict(a) for a in f.annotations]}
     tmp = target.with_suffix(".tmp.npz")
     np.savez(tmp, origin=np.int64(f.origin_ns), stamps=f.stamps, speeds=f.speeds, sample_ms=f.sample_ms,
-             meta=np.array(json.dumps(meta)))
+             geometry=f.geometry, meta=np.array(json.dumps(meta)))
     tmp.replace(target)
 
 
@@ -267,7 +272,7 @@ def _load(source: Path, path: Path) -> BagFeatures:
         report = ReadReport(**{**meta["report"], "path": path})
         return BagFeatures(path, int(z["origin"]), z["stamps"].copy(), z["speeds"].copy(), [], [],
                            [Annotation(**a) for a in meta["annotations"]], report, meta["frames"],
-                           meta["bad_frames"], meta["counters"], z["sample_ms"].copy())
+                           meta["bad_frames"], meta["counters"], z["sample_ms"].copy(), z["geometry"].copy())
 
 
 def find_bags(inputs: list[Path]) -> list[Path]:

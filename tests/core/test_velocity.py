@@ -34,6 +34,12 @@ def test_a_coherent_moving_patch_reads_as_its_speed() -> None:
     assert sample.v == pytest.approx(-40.0)
     assert sample.speed == pytest.approx(50.0, rel=1e-3)
     assert sample.moving_fraction == pytest.approx(60 * 80 / (240 * 320))
+    # rows 100-159, columns 100-179: centroid at (139.5, 129.5) px, an 80 x 60 px box
+    assert sample.geometry == pytest.approx((60 * 80 / (240 * 320), 139.5 / 320, 129.5 / 240, 80 / 320, 60 / 240))
+
+
+def test_no_moving_region_has_no_geometry() -> None:
+    assert VelocityStage().update(0, np.zeros((240, 320, 2), np.float32), 1 / 15).geometry == (0.0,) * 5
 
 
 def test_isolated_noise_pixels_are_not_a_moving_region() -> None:

@@ -132,6 +132,7 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
         assert [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in cached.segments] == \
             [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in fresh.segments]
         assert cached.counters == fresh.counters and len(cached.processing_ms) == len(cached.segments)
+        assert np.array_equal(cached.geometry, fresh.geometry) and cached.geometry.shape == (len(cached.stamps), 5)
     assert extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(tau=400.0))).segments == []
     lead, paper = (extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(onset_lead_samples=n)))
                    for n in (2, 0))
