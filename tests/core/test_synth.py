@@ -26,6 +26,25 @@ def test_protocol_counts_per_subject(scenario: str, transports: int) -> None:
     assert all(b.start_s > a.end_s for a, b in zip(plan.movements, plan.movements[1:], strict=False))
 
 
+@pytest.mark.parametrize("scenario", ["shelves", "simple_table"])
+def test_where_a_glass_goes_says_nothing_about_how_it_is_carried(scenario: str) -> None:
+    """Every place away from the scale receives as many careful as not careful transports (the sessions
+    once tied each place to one class, so the target alone gave the label away)."""
+    spec = scenario_sessions(scenario, 1, seed=4)[0]
+    transports = plan_session(scenario, spec.subject, spec.seed).transports
+    def point(m: object, i: int) -> tuple[float, ...]:
+        return tuple(np.round(m.controls[i], 3))  # type: ignore[attr-defined]
+
+    ends = [point(m, i) for m in transports for i in (0, -1)]
+    home = max(set(ends), key=ends.count)
+    per_place: dict[tuple[float, ...], list[str]] = {}
+    for m in transports:
+        per_place.setdefault(point(m, -1) if point(m, 0) == home else point(m, 0), []).append(m.label)
+    assert len(per_place) == {"shelves": 8, "simple_table": 4}[scenario]
+    for labels in per_place.values():
+        assert labels.count("C") == labels.count("NC") > 0
+
+
 def test_datasets_match_the_paper() -> None:
     train = dataset_sessions("train")
     assert len({s.subject.subject_id for s in train}) == 14

@@ -115,7 +115,12 @@ def _trial_sequence(scenario: str, layout: Layout, rng: np.random.Generator) -> 
     if layout.home is not None:
         targets = [p for p in layout.places if p != layout.home]
         n_pairs = 16  # 32 transports: each pair goes out and back
-        pairs = [(targets[i % len(targets)], glasses[i % 4]) for i in range(n_pairs)]
+        # every place sees both classes equally often (round r of the places shifts the glasses by 4r/rounds:
+        # 8 shelf places, 2 rounds, one C and one NC each; 4 table places, 4 rounds, every glass once), so
+        # where the glass goes says nothing about how it is carried
+        rounds = n_pairs // len(targets)
+        pairs = [(targets[i % len(targets)], glasses[(i + (i // len(targets)) * 4 // rounds) % 4])
+                 for i in range(n_pairs)]
         order = rng.permutation(n_pairs)
         trials = []
         for i in order:
