@@ -32,6 +32,9 @@ CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, with
 # that many); accuracy unchanged (T never changes a label). The learning curve keeps the validation fit: its many
 # runs would cost K extra trainings each.
 CALIBRATION = "crossfit"
+# ENSEMBLE_NOTE
+MEMBERS = 5
+MAX_MEMBERS = 16  # ml.store.MAX_MEMBERS, without importing torch here
 CURVE_CALIBRATION = "validation"
 CALIBRATION_FOLDS = 5
 
@@ -76,6 +79,10 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
+    p.add_argument("--members", type=int, default=None, metavar="K",
+                   help=f"train an ensemble of K networks, each stopped early on its own draw of validation "
+                   f"subjects, and average their logits (default {MEMBERS}; with --init, the init model's; 1 is "
+                   "the paper's single network)")
     p.add_argument("--calibration", choices=CALIBRATIONS, default=None,
                    help="where the temperature that calibrates p_careful is fitted: none; validation (the "
                    "validation transports); crossfit (out-of-fold predictions of --calibration-folds extra "
@@ -144,6 +151,8 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
         raise UserError(f"--no-calibration contradicts --calibration {args.calibration}; give one of them")
     if args.calibration_folds < 2:
         raise UserError("--calibration-folds must be at least 2")
+    if args.members is not None and not 1 <= args.members <= MAX_MEMBERS:
+        raise UserError(f"--members must be between 1 and {MAX_MEMBERS}")
     bags = find_bags(args.inputs)
     if args.annotations and len(args.annotations) != len(bags):
         raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
@@ -192,7 +201,8 @@ def _init_model(args: argparse.Namespace) -> LoadedModel | None:
     return model
 
 
-def _configs(args: argparse.Namespace, split: str, default: str = CALIBRATION) -> tuple[Any, Any]:
+def _configs(args: argparse.Namespace, split: str, init: LoadedModel | None,
+             default: str = CALIBRATION) -> tuple[Any, Any]:
     from carefulness_ros.ml.model import ModelConfig
     from carefulness_ros.ml.train import TrainConfig
 
@@ -202,7 +212,10 @@ def _configs(args: argparse.Namespace, split: str, default: str = CALIBRATION) -
                                refit_normalization=args.refit_normalization,
                                calibration="none" if args.no_calibration else args.calibration or default,
                                calibration_folds=args.calibration_folds)
-    model_config = None if args.init is not None else ModelConfig(bidirectional=not args.causal)
+    if init is None:
+        model_config = ModelConfig(bidirectional=not args.causal, members=args.members or MEMBERS)
+    else:  # the init model's architecture, with its own number of members unless --members says otherwise
+        model_config = replace(init.module.config, members=args.members or init.module.config.members)
     return train_config, model_config
 
 
@@ -219,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     config = _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     bags, samples, stats = _samples(args, "train")
-    train_config, model_config = _configs(args, args.split)
+    train_config, model_config = _configs(args, args.split, init)
     try:
         train_set, val_set, test_set = split_samples(samples, train_config)
     except ValueError as err:
@@ -245,13 +258,16 @@ def run(args: argparse.Namespace) -> int:
                                            [s.label for s in transports])
     extra = {
         "description": f"{'BiLSTM' if result.module.config.bidirectional else 'causal LSTM'} "
-                       "(32 units per direction) over tangential velocity V(t) at 15 Hz",
+                       "(32 units per direction) over tangential velocity V(t) at 15 Hz"
+                       + (f", an ensemble of {members} averaged" if (members := result.module.config.members) > 1
+                          else ""),
         "training_data": {"bags": [b.name for b in bags], "sequences": counts,
                           "subjects": {"train": sorted({s.subject for s in train_set}),
                                        "validation": sorted({s.subject for s in val_set}),
                                        "test": sorted({s.subject for s in test_set})},
                           "matching": asdict(stats)},
         "training": {**asdict(train_config), "others_as_nc": args.others_as_nc, "best_epoch": result.best_epoch,
+                     "member_epochs": result.member_epochs,
                      "epochs_run": len(result.history)},
         "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(args.init)},
         "calibration": result.calibration,
@@ -315,7 +331,7 @@ def run_curve(args: argparse.Namespace) -> int:
         order = list(subjects)
         random.Random(args.seed).shuffle(order)
         test_subjects = set(order[:args.test_count])
-    train_config, model_config = _configs(args, "random", CURVE_CALIBRATION)
+    train_config, model_config = _configs(args, "random", init, CURVE_CALIBRATION)
     pool = [s for s in samples if s.subject not in test_subjects]
     test = [s for s in samples if s.subject in test_subjects]
     try:

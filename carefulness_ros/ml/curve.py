@@ -48,8 +48,8 @@ def learning_curve(pool: Sequence[Sample], test: Sequence[Sample], sizes: Sequen
         split = replace(config, split="random", train_fraction=1 - VALIDATION_FRACTION,
                         val_fraction=VALIDATION_FRACTION)
         train_set, val_set, rest = split_samples(mine, split)
-        result = train(train_set + rest, val_set, test, replace(config, seed=config.seed + d),
-                       model_config if model is None else None, progress=False, init=model)
+        result = train(train_set + rest, val_set, test, replace(config, seed=config.seed + d), model_config,
+                       progress=False, init=model)
         rows.append(_row(n, d, name, sorted(chosen), len(train_set) + len(rest), len(val_set), result.best_epoch,
                          result.test))
     summary = []

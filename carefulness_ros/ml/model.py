@@ -1,8 +1,11 @@
-"""The paper's network: one 32-unit bidirectional LSTM over V(t), then 2 sigmoid units (C, NC)."""
+"""The paper's network: one 32-unit bidirectional LSTM over V(t), then 2 sigmoid units (C, NC).
+
+An ensemble (`members` > 1) is that network trained several times, its members' logits averaged.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import torch
 from torch import nn
@@ -17,6 +20,7 @@ class ModelConfig:
     bidirectional: bool = True
     num_outputs: int = 2  # sigmoid units: careful, not careful
     input_size: int = 1  # V(t)
+    members: int = 1  # networks whose logits are averaged; 1 is the paper's single network
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -52,3 +56,40 @@ class CarefulnessBiLSTM(nn.Module):
             _, (h, _) = self.lstm(packed)  # h: (directions, B, H), the last valid step of each direction
         features = torch.cat(list(h), dim=1)  # (B, directions * H)
         return self.head(features)  # (B, 2) logits; sigmoid gives the two unit activations
+
+
+class CarefulnessEnsemble(nn.Module):
+    """`members` networks of the same shape; the logits are the mean of theirs."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        single = replace(config, members=1)
+        self.members = nn.ModuleList(CarefulnessBiLSTM(single) for _ in range(config.members))
+
+    def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        return torch.stack([member(x, lengths) for member in self.members]).mean(0)
+
+
+Network = CarefulnessBiLSTM | CarefulnessEnsemble
+
+
+def build_network(config: ModelConfig) -> Network:
+    """The single network, or an ensemble of `config.members` of them."""
+    return CarefulnessEnsemble(config) if config.members > 1 else CarefulnessBiLSTM(config)
+
+
+def ensemble_of(networks: list[Network]) -> Network:
+    """One network holding the weights of all these networks' members (itself when it is just one)."""
+    singles = [member for network in networks for member in members_of(network)]
+    if len(singles) == 1:
+        return singles[0]
+    ensemble = CarefulnessEnsemble(replace(singles[0].config, members=len(singles)))
+    for target, source in zip(ensemble.members, singles, strict=True):
+        target.load_state_dict(source.state_dict())
+    return ensemble.eval()
+
+
+def members_of(network: Network) -> list[CarefulnessBiLSTM]:
+    """The single networks an ensemble averages (a single network is its own only member)."""
+    return list(network.members) if isinstance(network, CarefulnessEnsemble) else [network]  # type: ignore[arg-type]

@@ -15,18 +15,19 @@ from safetensors.torch import load_file, save_file
 
 from carefulness_ros.ml.calibration import MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
-from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import LABELS, ModelConfig, Network, Normalization, build_network
 
 if TYPE_CHECKING:
     from carefulness_ros.core.pipeline import PipelineConfig
 
 FORMAT = "carefulness_ros.bilstm/1"
 MAX_MODEL_BYTES = 16 * 1024 * 1024  # the paper's network is ~40 kB; anything this big is not ours
+MAX_MEMBERS = 16  # of an ensemble
 
 
 @dataclass(frozen=True)
 class LoadedModel:
-    module: CarefulnessBiLSTM
+    module: Network
     normalization: Normalization
     name: str
     sha256: str
@@ -66,7 +67,7 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def save_model(path: Path, module: CarefulnessBiLSTM, normalization: Normalization,
+def save_model(path: Path, module: Network, normalization: Normalization,
                extra: dict[str, Any]) -> Path:
     """Write NAME.safetensors and NAME.json; returns the card path."""
     weights, card_path = paths_for(path)
@@ -116,6 +117,8 @@ def load_model(path: Path) -> LoadedModel:
         mean, std = float(card["normalization"]["mean"]), float(card["normalization"]["std"])
     except (KeyError, TypeError, ValueError) as err:
         raise _fail(path, f"the card's config or normalization is malformed ({err})") from err
+    if not 1 <= config.members <= MAX_MEMBERS:
+        raise _fail(path, f"the card's ensemble has {config.members} members, not 1 to {MAX_MEMBERS}")
     if not (math.isfinite(mean) and math.isfinite(std) and std > 0):
         raise _fail(path, "the card's normalization is not finite and positive")
     temperature = _temperature(path, card)
@@ -123,7 +126,7 @@ def load_model(path: Path) -> LoadedModel:
         tensors = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as err:
         raise _fail(path, f"{weights.name} is not a readable safetensors file ({err})") from err
-    module = CarefulnessBiLSTM(config)
+    module = build_network(config)
     expected = module.state_dict()
     if set(tensors) != set(expected):
         raise _fail(path, "the weights do not belong to the network described by the card")

@@ -1,8 +1,9 @@
 """Training the BiLSTM as the paper did: Adam, BCE, exponential LR decay, batch 30, early stopping (5).
 
 Beyond the paper (each an option recorded in the card): reaching and returning segments as NC examples,
-random prefixes of each sequence for early recognition, a start from an existing model, and a temperature
-that calibrates p_careful, fitted on the validation split or cross-fitted over the training subjects.
+random prefixes of each sequence for early recognition, a start from an existing model, an ensemble of
+networks each stopped early on its own validation draw, and a temperature that calibrates p_careful, fitted on
+the validation split or cross-fitted over the training subjects.
 """
 
 from __future__ import annotations
@@ -22,7 +23,15 @@ from carefulness_ros.core.evaluation import COVERAGE, Confusion, coverage, match
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, negative_log_likelihood, reliability
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
-from carefulness_ros.ml.model import LABELS, CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import (
+    LABELS,
+    CarefulnessBiLSTM,
+    ModelConfig,
+    Network,
+    Normalization,
+    ensemble_of,
+    members_of,
+)
 from carefulness_ros.ml.store import LoadedModel
 
 
@@ -186,10 +195,11 @@ def prefix(sample: Sample, fraction: float) -> Sample:
 
 @dataclass
 class TrainResult:
-    module: CarefulnessBiLSTM
+    module: Network
     normalization: Normalization
-    history: list[dict[str, float]] = field(default_factory=list)
-    best_epoch: int = 0
+    history: list[dict[str, float]] = field(default_factory=list)  # of the first member
+    best_epoch: int = 0  # of the first member
+    member_epochs: list[int] = field(default_factory=list)  # best epoch of each member
     test: dict[str, object] = field(default_factory=dict)
     calibration: dict[str, object] = field(default_factory=lambda: {"temperature": 1.0})
 
@@ -206,7 +216,11 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
           progress: bool = True, init: LoadedModel | None = None) -> TrainResult:
     """Fit the network; the weights of the epoch with the lowest validation loss are kept.
 
-    With `init`, training starts from that model's weights and normalisation (its architecture is kept;
+    With `model_config.members` > 1, an ensemble: the first member is trained on `train_set` and stopped on
+    `val_set`, each further one on its own draw of validation subjects (sequences with a random split) from
+    both sets, with its own seed (MEMBERS_SEED_STEP); all share the first member's input normalisation.
+    With `init`, training starts from that model's weights and normalisation (its architecture is kept, the
+    number of members may differ: member k starts from the init model's member k modulo its members;
     `refit_normalization` z-scores with the new training data instead;
     epoch 0, the unchanged model, competes in early stopping, so fine-tuning never ends worse on validation).
     `config.calibration` then chooses the temperature stored with the model (CALIBRATIONS).
@@ -215,15 +229,16 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     if config.calibration not in CALIBRATIONS:
         raise ValueError(f"calibration {config.calibration!r} is not one of {', '.join(CALIBRATIONS)}")
     if init is not None:
-        if model_config is not None and model_config != init.module.config:
+        architecture = replace(init.module.config, members=1)
+        if model_config is not None and replace(model_config, members=1) != architecture:
             raise ValueError(f"the init model {init.name} is a {init.module.config}, not the requested "
                              f"{model_config}; drop the architecture options to fine-tune it")
-        model_config = init.module.config
+        model_config = model_config or init.module.config
     model_config = model_config or ModelConfig()
     if not train_set or not val_set:
         raise ValueError("training needs non-empty training and validation sets")
     folds = crossfit_folds(list(train_set) + list(val_set), config) if config.calibration == "crossfit" else []
-    result = _fit(train_set, val_set, config, model_config, progress, init)
+    result = _fit_members(train_set, val_set, config, model_config, progress, init)
     if config.calibration == "validation":
         result.calibration = calibrate(result.module, result.normalization, val_set)
     elif config.calibration == "crossfit":
@@ -233,20 +248,48 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     return result
 
 
-def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainConfig, model_config: ModelConfig,
-         progress: bool, init: LoadedModel | None) -> TrainResult:
-    """The training loop with early stopping on `val_set`; no calibration, no test."""
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
+MEMBERS_SEED_STEP = 100_003  # member k of an ensemble trains with seed + k * this
+
+
+def _fit_members(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainConfig,
+                 model_config: ModelConfig, progress: bool, init: LoadedModel | None) -> TrainResult:
+    """The network, or an ensemble of `model_config.members` networks (see train); no calibration, no test."""
     if init is None or config.refit_normalization:
         values = np.concatenate([s.speeds for s in train_set]).astype(np.float64)
         norm = Normalization(float(values.mean()), float(values.std()) or 1.0)
     else:
         norm = init.normalization
+    starts = members_of(init.module) if init is not None else [None]
+    single = replace(model_config, members=1)
+    pool = list(train_set) + list(val_set)
+    fits = []
+    for k in tqdm(range(model_config.members), unit="member", desc="ensemble",
+                  disable=None if progress and model_config.members > 1 else True):
+        member_config = replace(config, seed=config.seed + k * MEMBERS_SEED_STEP)
+        fit_set, stop_set = (list(train_set), list(val_set)) if k == 0 else _redraw(pool, member_config)
+        fits.append(_fit(fit_set, stop_set, member_config, single, progress and model_config.members == 1,
+                         starts[k % len(starts)], norm))
+    first = fits[0]
+    return TrainResult(ensemble_of([f.module for f in fits]), norm, first.history, first.best_epoch,
+                       [f.best_epoch for f in fits])
+
+
+def _redraw(pool: Sequence[Sample], config: TrainConfig) -> tuple[list[Sample], list[Sample]]:
+    """A new (training, validation) split of `pool` with the config's split kind, seed and validation share."""
+    share = config.val_fraction / (config.train_fraction + config.val_fraction)
+    fit_set, stop_set, spare = split_samples(pool, replace(config, train_fraction=1 - share, val_fraction=share))
+    return fit_set + spare, stop_set  # spare: what the draw would have held out for testing
+
+
+def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainConfig, model_config: ModelConfig,
+         progress: bool, initial: CarefulnessBiLSTM | None, norm: Normalization) -> TrainResult:
+    """The training loop of one network with early stopping on `val_set`; no calibration, no test."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
     module = CarefulnessBiLSTM(model_config)
-    if init is not None:
-        module.load_state_dict(init.module.state_dict())
+    if initial is not None:
+        module.load_state_dict(initial.state_dict())
     optimizer = torch.optim.Adam(module.parameters(), lr=config.learning_rate)
     schedule = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     loss_fn = nn.BCEWithLogitsLoss()  # sigmoid outputs + binary cross-entropy, numerically stable
@@ -260,7 +303,7 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
     val_y = _targets(val_examples)
     val_w = _weights(val_examples, config)
     best_loss, best_state, best_epoch, waited = float("inf"), None, 0, 0
-    if init is not None:
+    if initial is not None:
         module.eval()
         with torch.no_grad():
             best_loss = float(loss_of(module(val_x, val_len), val_y, val_w))
@@ -312,14 +355,14 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
     return result
 
 
-def sample_logits(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample]) -> np.ndarray:
+def sample_logits(module: Network, norm: Normalization, samples: Sequence[Sample]) -> np.ndarray:
     """(N, 2) raw logits of the C and NC units for the samples' sequences."""
     if not samples:
         return np.zeros((0, 2), np.float32)
     return CarefulnessClassifier(LoadedModel(module, norm, "in-training", "", {})).logits([s.speeds for s in samples])
 
 
-def calibrate(module: CarefulnessBiLSTM, norm: Normalization, val_set: Sequence[Sample]) -> dict[str, object]:
+def calibrate(module: Network, norm: Normalization, val_set: Sequence[Sample]) -> dict[str, object]:
     """Temperature scaling fitted on the validation transports (what the card stores as `calibration`)."""
     transports = [s for s in val_set if s.is_transport]
     logits = sample_logits(module, norm, transports)
@@ -371,13 +414,10 @@ def crossfit_calibration(folds: Sequence[tuple[list[Sample], list[Sample]]], con
     stopping), so its out-of-fold logits are as over- or underconfident as the final model's on new subjects;
     one validation subject is too few to tell (measured: it chose T < 1 where held-out subjects needed T > 1).
     """
-    share = config.val_fraction / (config.train_fraction + config.val_fraction)
-    inner = replace(config, train_fraction=1 - share, val_fraction=share, calibration="none")
     logits, careful, per_fold = [], [], []
     for k, (held_out, rest) in enumerate(tqdm(folds, unit="fold", desc="crossfit", disable=None if progress else True)):
-        fit_set, stop_set, spare = split_samples(rest, replace(inner, seed=config.seed + 1000 * (k + 1)))
-        fold = _fit(fit_set + spare, stop_set, replace(inner, seed=config.seed + 1000 * (k + 1)), model_config,
-                    False, init)
+        fold_config = replace(config, seed=config.seed + 1000 * (k + 1), calibration="none")
+        fold = _fit_members(*_redraw(rest, fold_config), fold_config, model_config, False, init)
         transports = [s for s in held_out if s.is_transport]
         fold_logits = sample_logits(fold.module, fold.normalization, transports)
         fold_careful = np.array([s.label == "C" for s in transports])
@@ -385,6 +425,7 @@ def crossfit_calibration(folds: Sequence[tuple[list[Sample], list[Sample]]], con
         careful.append(fold_careful)
         per_fold.append({"held_out": sorted({s.subject for s in held_out}) if config.split == "subject" else None,
                          "transports": len(transports), "best_epoch": fold.best_epoch,
+                         **({"member_epochs": fold.member_epochs} if len(fold.member_epochs) > 1 else {}),
                          "temperature": fit_temperature(fold_logits, fold_careful)})
     all_logits, all_careful = np.concatenate(logits), np.concatenate(careful)
     temperature = fit_temperature(all_logits, all_careful)
@@ -398,7 +439,7 @@ def crossfit_calibration(folds: Sequence[tuple[list[Sample], list[Sample]]], con
                                 "after": reliability(after, all_careful)["ece"]}}
 
 
-def evaluate_samples(module: CarefulnessBiLSTM, norm: Normalization, samples: Sequence[Sample],
+def evaluate_samples(module: Network, norm: Normalization, samples: Sequence[Sample],
                      temperature: float = 1.0) -> dict[str, object]:
     """Accuracy, confusion, NC-positive scores and calibration on the transports; NC share of the others."""
     transports = [s for s in samples if s.is_transport]
