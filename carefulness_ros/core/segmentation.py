@@ -1,4 +1,10 @@
-"""Segmentation stage: threshold V(t) at tau into movements; drop those under 1 s (paper Sec. 2)."""
+"""Segmentation stage: threshold V(t) at tau into movements; drop those under 1 s (paper Sec. 2).
+
+Optionally (valley_depth > 0) a movement still above tau is also cut at a valley: V stayed low for
+valley_samples samples, well below the movement's peak, then rose again. Something moving steadily in the
+background, such as a passer-by at the back of the room, holds V above tau between two arm movements; its
+level is the valley's floor, and the arm's next movement is the rise out of it.
+"""
 
 from __future__ import annotations
 
@@ -38,6 +44,18 @@ class SegmentationConfig:
         "max_duration_s still apply from the crossing of tau. 0 is the paper's rule", 0, 15)
     wait_for_rest: bool = field(True, "After a start, reset or gap, ignore a movement already under way until "
                                 "V has fallen below tau once (so a restarted stage never emits half a movement)")
+    valley_depth: float = field(
+        0.0, "Cut a movement that is still above tau at a valley: V stayed for valley_samples samples below this "
+        "fraction of the movement's peak, then rose to valley_rise times the valley's level (something moving "
+        "steadily in the background, e.g. a passer-by, holds V above tau between two arm movements). The movement "
+        "ends at the valley's lowest sample and the next one starts there; the 1 s rule counts from it. 0 (the "
+        "default, and the paper's rule) leaves ending to tau: the slow middle of a long careful transport can make "
+        "such a valley too, and 0.45 split 6 of 126 transports of the held-out passer-by set while it halved the "
+        "merged ones", 0.0, 1.0)
+    valley_samples: int = field(
+        7, "Samples V must stay low to make a valley; shorter dips are the jitter of one movement", 1, 60)
+    valley_rise: float = field(
+        1.25, "How far V must rise above the valley's level (the highest V of its samples) to cut there", 1.0, 100.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -49,7 +67,7 @@ class Segment:
     ended it."""
 
     start_ns: int
-    end_ns: int  # stamp of the first sample below tau (the frame that ended the movement)
+    end_ns: int  # stamp of the first sample below tau, or of a valley's lowest sample (the frame that ended it)
     speeds: np.ndarray  # float32, px/s
     sample_period_s: float
     sequence: int
@@ -78,6 +96,7 @@ class SegmentationCounters:
     too_short: int = 0
     gap_aborted: int = 0
     too_long: int = 0
+    valley_cuts: int = 0  # movements ended at a valley above tau (valley_depth)
     backwards_resets: int = 0
     duplicate_stamps: int = 0
 
@@ -108,6 +127,9 @@ class _Open:
     speeds: list[float] = dc_field(default_factory=list)
     below: int = 0  # consecutive samples below tau at the tail
     first_below_ns: int = 0
+    peak: float = 0.0  # highest V since the start, or since the last valley cut
+    valley: float = math.inf  # the lowest valley since the peak: the highest V of valley_samples samples in a row
+    valley_at: int = -1  # index in speeds of that valley's lowest sample (-1: none since the peak)
 
 
 class Segmenter:
@@ -152,20 +174,25 @@ class Segmenter:
                 self._rest.clear()
                 stamps = [s for s, _ in lead] + [stamp_ns]
                 self._open = _Open(start_ns=stamps[0], crossed_ns=stamp_ns, stamps=stamps,
-                                   speeds=[v for _, v in lead] + [speed])
+                                   speeds=[v for _, v in lead] + [speed], peak=speed)
             else:
                 self._remember_rest(stamp_ns, speed)
             return None
         if moving:
+            if c.valley_depth > 0.0 and self._rises_from_valley(segment, speed):
+                return self._cut_at_valley(segment, stamp_ns, speed)
             segment.below = 0
             segment.stamps.append(stamp_ns)
             segment.speeds.append(speed)
+            if c.valley_depth > 0.0:
+                self._follow_valley(segment, speed)
         else:
             if segment.below == 0:
                 segment.first_below_ns = stamp_ns
             segment.below += 1
             if segment.below >= c.end_hold_samples:
-                return self._close(segment, stamp_ns)
+                keep = len(segment.speeds) - (segment.below - 1)  # samples below tau held at the tail are not kept
+                return self._close(segment, keep, segment.first_below_ns, stamp_ns)
             segment.stamps.append(stamp_ns)
             segment.speeds.append(speed)
         if (stamp_ns - segment.crossed_ns) / NS_PER_S > c.max_duration_s:
@@ -180,11 +207,37 @@ class Segmenter:
         o = self._open
         return None if o is None else OpenSegment(o.start_ns, o.stamps[-1], o.speeds, len(o.speeds))
 
-    def _close(self, segment: _Open, stamp_ns: int) -> Segment | None:
+    def _rises_from_valley(self, segment: _Open, speed: float) -> bool:
+        c = self.config
+        return (segment.valley_at >= 0 and speed >= c.valley_rise * segment.valley
+                and segment.valley <= c.valley_depth * segment.peak)
+
+    def _follow_valley(self, segment: _Open, speed: float) -> None:
+        """Track the peak and, after it, the lowest run of valley_samples samples (by its highest V)."""
+        n = self.config.valley_samples
+        if speed > segment.peak:
+            segment.peak, segment.valley, segment.valley_at = speed, math.inf, -1
+            return
+        if len(segment.speeds) < n:
+            return
+        level = max(segment.speeds[-n:])
+        if level < segment.valley:
+            lowest = min(range(len(segment.speeds) - n, len(segment.speeds)), key=segment.speeds.__getitem__)
+            segment.valley, segment.valley_at = level, lowest
+
+    def _cut_at_valley(self, segment: _Open, stamp_ns: int, speed: float) -> Segment | None:
+        """End the movement at its valley's lowest sample; the next one starts there and includes this sample."""
+        i = segment.valley_at
+        stamps, speeds = [*segment.stamps[i:], stamp_ns], [*segment.speeds[i:], speed]
+        self.counters.valley_cuts += 1
+        ended = self._close(segment, i, segment.stamps[i], stamp_ns)
+        self._open = _Open(start_ns=stamps[0], crossed_ns=stamps[0], stamps=stamps, speeds=speeds, peak=max(speeds))
+        return ended
+
+    def _close(self, segment: _Open, keep: int, end_ns: int, stamp_ns: int) -> Segment | None:
+        """Finish the movement with its first `keep` samples, ended at end_ns; stamp_ns confirmed the end."""
         self._open = None
-        keep = len(segment.speeds) - (segment.below - 1)  # samples below tau held at the tail are not kept
         speeds = np.asarray(segment.speeds[:keep], dtype=np.float32)
-        end_ns = segment.first_below_ns
         if (end_ns - segment.crossed_ns) / NS_PER_S < self.config.min_duration_s - STAMP_TOLERANCE_S:
             self.counters.too_short += 1
             return None
