@@ -24,12 +24,15 @@ from carefulness_ros.core.synth.session import (
 from carefulness_ros.core.synth.variation import VARIATION_SETS, Variation, draw_variation
 
 # sha256 (first 16 hex digits) of five frames of a one-trial session, computed with the renderer as it was
-# before Variation existed (commit 23c7edc), by the recipe of _digest below
+# before Variation existed (commit 23c7edc), by the recipe of _digest below. Two were re-pinned when the trial
+# plan changed (1bdfefc: every place receives both classes, so these sessions' first trial carries another
+# glass); with the earlier plan put back, this renderer still draws 23c7edc's digests (52b9030eedc10439,
+# 8e1f304df4f7eb66).
 FRAMES_BEFORE_KNOBS = {
     ("shelves", 5, 0): "2c620fde4f235fec",
-    ("simple_table", 11, 0): "52b9030eedc10439",
+    ("simple_table", 11, 0): "c715c17733ad0483",
     ("advanced_table", 4, 0): "c7bcdb4b64013307",
-    ("shelves", 7, 80): "8e1f304df4f7eb66",  # with the renderer's own JPEG at quality 80
+    ("shelves", 7, 80): "9d27819c26411230",  # with the renderer's own JPEG at quality 80
 }
 CLEAN = Variation(noise_sigma=0.0)  # no pixel noise: differences come from the knob under test only
 
