@@ -32,8 +32,17 @@ CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, with
 # that many); accuracy unchanged (T never changes a label). The learning curve keeps the validation fit: its many
 # runs would cost K extra trainings each.
 CALIBRATION = "crossfit"
-# ENSEMBLE_NOTE
+# Measured on the 14 training subjects (sessions with both classes at every place), V(t) only, subject split with
+# seeds 0-3 (3 held-out subjects, 191 transports each): held-out accuracy 77.3 % for the single network (the first
+# member), 79.1 % for the mean member, 78.8 % for 3 members averaged and 79.9 % for 5 (76.4 / 74.3 / 91.7 / 77.1 %);
+# a logistic regression on each segment's duration, path length and peak time gets 79.4 % on the same splits.
 MEMBERS = 5
+NETWORK_INPUTS = ("speed", "elapsed", "path")  # ml.inputs.INPUTS, without importing torch here
+# Same study, 3 members: V(t) only 78.8 %; with elapsed 80.8 %; with elapsed and path 81.6 % (74.9 / 80.6 / 90.1 /
+# 80.7 %, better on three seeds of four); with the moving region's size (sqrt of its area fraction) 79.0 %; with its
+# centroid 80.3 % (71.7 / 79.6 / 87.5 / 82.3 %, two seeds worse). Neither region channel is derived from V, so the
+# segment message would have to carry them; they do not pay for that, and none ships.
+INPUTS = ("speed", "elapsed", "path")
 MAX_MEMBERS = 16  # ml.store.MAX_MEMBERS, without importing torch here
 CURVE_CALIBRATION = "validation"
 CALIBRATION_FOLDS = 5
@@ -79,6 +88,10 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
+    p.add_argument("--channels", nargs="+", choices=NETWORK_INPUTS, default=None, metavar="CHANNEL",
+                   help=f"what the network reads per sample: speed (V(t), the paper's only input), elapsed (samples "
+                   f"since onset), path (V summed so far); elapsed and path are derived from V causally, so "
+                   f"provisional labels read the same (default: {' '.join(INPUTS)}; with --init, the init model's)")
     p.add_argument("--members", type=int, default=None, metavar="K",
                    help=f"train an ensemble of K networks, each stopped early on its own draw of validation "
                    f"subjects, and average their logits (default {MEMBERS}; with --init, the init model's; 1 is "
@@ -203,6 +216,7 @@ def _init_model(args: argparse.Namespace) -> LoadedModel | None:
 
 def _configs(args: argparse.Namespace, split: str, init: LoadedModel | None,
              default: str = CALIBRATION) -> tuple[Any, Any]:
+    from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.model import ModelConfig
     from carefulness_ros.ml.train import TrainConfig
 
@@ -213,9 +227,13 @@ def _configs(args: argparse.Namespace, split: str, init: LoadedModel | None,
                                calibration="none" if args.no_calibration else args.calibration or default,
                                calibration_folds=args.calibration_folds)
     if init is None:
-        model_config = ModelConfig(bidirectional=not args.causal, members=args.members or MEMBERS)
+        model_config = ModelConfig(bidirectional=not args.causal, members=args.members or MEMBERS,
+                                   inputs=tuple(args.channels or INPUTS))
     else:  # the init model's architecture, with its own number of members unless --members says otherwise
         model_config = replace(init.module.config, members=args.members or init.module.config.members)
+        if args.channels and tuple(args.channels) != init.module.config.inputs:
+            raise UserError(f"--init {args.init} reads {' '.join(init.module.config.inputs)}, not "
+                            f"{' '.join(args.channels)}; drop --channels to fine-tune it")
     return train_config, model_config
 
 
@@ -231,8 +249,8 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     config = _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
+    train_config, model_config = _configs(args, args.split, init)  # bad network options fail before any work
     bags, samples, stats = _samples(args, "train")
-    train_config, model_config = _configs(args, args.split, init)
     try:
         train_set, val_set, test_set = split_samples(samples, train_config)
     except ValueError as err:
@@ -316,6 +334,7 @@ def run_curve(args: argparse.Namespace) -> int:
         raise UserError("--draws must be at least 1")
     _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
+    train_config, model_config = _configs(args, "random", init, CURVE_CALIBRATION)
     _, samples, _ = _samples(args, "learning-curve")
     subjects = sorted({s.subject for s in samples})
     if args.test_subjects:
@@ -331,7 +350,6 @@ def run_curve(args: argparse.Namespace) -> int:
         order = list(subjects)
         random.Random(args.seed).shuffle(order)
         test_subjects = set(order[:args.test_count])
-    train_config, model_config = _configs(args, "random", init, CURVE_CALIBRATION)
     pool = [s for s in samples if s.subject not in test_subjects]
     test = [s for s in samples if s.subject in test_subjects]
     try:

@@ -10,7 +10,8 @@ import numpy as np
 import torch
 
 from carefulness_ros.ml.calibration import careful_probability
-from carefulness_ros.ml.model import LABELS
+from carefulness_ros.ml.inputs import input_channels
+from carefulness_ros.ml.model import LABELS, ModelConfig, Normalization
 from carefulness_ros.ml.shipped import DEFAULT_MODEL
 from carefulness_ros.ml.store import LoadedModel, load_model
 
@@ -27,12 +28,22 @@ class Prediction:
 
 
 def pad(sequences: Sequence[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Zero-pad 1-D sequences into (B, T, 1) with their lengths."""
-    lengths = torch.tensor([len(s) for s in sequences], dtype=torch.int64)
-    batch = torch.zeros(len(sequences), int(lengths.max()), 1)
-    for i, s in enumerate(sequences):
-        batch[i, : len(s), 0] = torch.from_numpy(np.asarray(s, dtype=np.float32))
+    """Zero-pad sequences of samples (T,) or of channels (T, C) into (B, T, C) with their lengths."""
+    arrays = [np.asarray(s, dtype=np.float32) for s in sequences]
+    arrays = [a[:, None] if a.ndim == 1 else a for a in arrays]
+    lengths = torch.tensor([len(a) for a in arrays], dtype=torch.int64)
+    batch = torch.zeros(len(arrays), int(lengths.max()), arrays[0].shape[1])
+    for i, a in enumerate(arrays):
+        batch[i, : len(a)] = torch.from_numpy(a)
     return batch, lengths
+
+
+def network_input(sequences: Sequence[np.ndarray], config: ModelConfig,
+                  norm: Normalization) -> tuple[torch.Tensor, torch.Tensor]:
+    """V(t) sequences → the z-scored, zero-padded channels the network reads, with their lengths."""
+    x, lengths = pad([input_channels(s, config.inputs) for s in sequences])
+    mask = torch.arange(x.shape[1])[None, :, None] < lengths[:, None, None]
+    return norm.apply(x) * mask, lengths  # padding stays zero
 
 
 class CarefulnessClassifier:
@@ -55,9 +66,7 @@ class CarefulnessClassifier:
         """(N, 2) raw logits of the C and NC units (no temperature)."""
         if any(len(s) == 0 for s in sequences):
             raise ValueError("cannot classify an empty sequence")
-        x, lengths = pad([np.nan_to_num(np.asarray(s, np.float32), nan=0.0, posinf=0.0) for s in sequences])
-        x = self.model.normalization.apply(x)
-        x = x * (torch.arange(x.shape[1])[None, :, None] < lengths[:, None, None])  # keep padding at zero
+        x, lengths = network_input(sequences, self.model.module.config, self.model.normalization)
         return self.model.module(x, lengths).numpy()
 
     def predict_batch(self, sequences: Sequence[np.ndarray]) -> list[Prediction]:

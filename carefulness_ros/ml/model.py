@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence
@@ -19,22 +20,47 @@ class ModelConfig:
     hidden_size: int = 32  # units per direction
     bidirectional: bool = True
     num_outputs: int = 2  # sigmoid units: careful, not careful
-    input_size: int = 1  # V(t)
     members: int = 1  # networks whose logits are averaged; 1 is the paper's single network
+    inputs: tuple[str, ...] = ("speed",)  # channels per sample (ml.inputs); ("speed",) is the paper's V(t)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inputs", tuple(self.inputs))  # a card's JSON list
+
+    @property
+    def input_size(self) -> int:
+        return len(self.inputs)
 
     def to_dict(self) -> dict[str, object]:
-        return asdict(self)
+        return {**asdict(self), "inputs": list(self.inputs), "input_size": self.input_size}
 
 
 @dataclass(frozen=True)
 class Normalization:
-    """z-scoring of the network input, fitted on the training sequences (stored with the model)."""
+    """z-scoring of each input channel, fitted on the training sequences (stored with the model)."""
 
-    mean: float
-    std: float
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+
+    def __post_init__(self) -> None:  # one channel may be given as plain numbers
+        for name in ("mean", "std"):
+            value = getattr(self, name)
+            object.__setattr__(self, name, tuple(float(v) for v in value) if isinstance(value, (list, tuple))
+                               else (float(value),))
+
+    @classmethod
+    def fit(cls, channels: list[np.ndarray]) -> Normalization:
+        """Mean and std of each channel over all samples of these (T, C) sequences (std 0 read as 1)."""
+        values = np.concatenate(channels).astype(np.float64)
+        return cls(tuple(values.mean(0)), tuple(float(s) or 1.0 for s in values.std(0)))
+
+    def to_dict(self) -> dict[str, object]:
+        """As the card stores it: plain numbers for one channel (as cards always did), else lists."""
+        if len(self.mean) == 1:
+            return {"mean": self.mean[0], "std": self.std[0]}
+        return {"mean": list(self.mean), "std": list(self.std)}
 
     def apply(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.mean) / self.std
+        return (x - torch.tensor(self.mean, dtype=x.dtype)) / torch.tensor(self.std, dtype=x.dtype)
 
 
 class CarefulnessBiLSTM(nn.Module):

@@ -15,6 +15,7 @@ from safetensors.torch import load_file, save_file
 
 from carefulness_ros.ml.calibration import MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
+from carefulness_ros.ml.inputs import INPUTS
 from carefulness_ros.ml.model import LABELS, ModelConfig, Network, Normalization, build_network
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ def save_model(path: Path, module: Network, normalization: Normalization,
         "name": weights.stem,
         "labels": list(LABELS),
         "config": module.config.to_dict(),
-        "normalization": {"mean": normalization.mean, "std": normalization.std},
+        "normalization": normalization.to_dict(),
         "weights": weights.name,
         "sha256": file_sha256(weights),
         **extra,
@@ -113,13 +114,21 @@ def load_model(path: Path) -> LoadedModel:
     if card.get("sha256") != digest:
         raise _fail(path, "the weights do not match the sha256 in the card (damaged or swapped file)")
     try:
-        config = ModelConfig(**card["config"])
-        mean, std = float(card["normalization"]["mean"]), float(card["normalization"]["std"])
+        fields = dict(card["config"])
+        input_size = int(fields.pop("input_size", 1))  # derived from the inputs; cards before them: V(t) only
+        config = ModelConfig(**fields)
+        normalization = Normalization(card["normalization"]["mean"], card["normalization"]["std"])
     except (KeyError, TypeError, ValueError) as err:
         raise _fail(path, f"the card's config or normalization is malformed ({err})") from err
     if not 1 <= config.members <= MAX_MEMBERS:
         raise _fail(path, f"the card's ensemble has {config.members} members, not 1 to {MAX_MEMBERS}")
-    if not (math.isfinite(mean) and math.isfinite(std) and std > 0):
+    unknown = [name for name in config.inputs if name not in INPUTS]
+    if unknown or not config.inputs or input_size != config.input_size:
+        raise _fail(path, f"the card's inputs {list(config.inputs)} are not {input_size} of {', '.join(INPUTS)}")
+    if len(normalization.mean) != config.input_size or len(normalization.std) != config.input_size:
+        raise _fail(path, f"the card's normalization does not have one mean and std per input ({config.input_size})")
+    pairs = zip(normalization.mean, normalization.std, strict=True)
+    if not all(math.isfinite(m) and math.isfinite(s) and s > 0 for m, s in pairs):
         raise _fail(path, "the card's normalization is not finite and positive")
     temperature = _temperature(path, card)
     try:
@@ -138,7 +147,7 @@ def load_model(path: Path) -> LoadedModel:
             raise _fail(path, f"tensor {key} holds non-finite values")
     module.load_state_dict(tensors)
     module.eval()
-    loaded = LoadedModel(module, Normalization(mean, std), str(card.get("name", weights.stem)), digest, card,
+    loaded = LoadedModel(module, normalization, str(card.get("name", weights.stem)), digest, card,
                          temperature)
     try:
         loaded.front_end_config  # noqa: B018 - checked once here, so later uses cannot fail

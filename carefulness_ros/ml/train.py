@@ -22,7 +22,8 @@ from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.evaluation import COVERAGE, Confusion, coverage, match_segments
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, negative_log_likelihood, reliability
-from carefulness_ros.ml.infer import CarefulnessClassifier, pad
+from carefulness_ros.ml.infer import CarefulnessClassifier, network_input
+from carefulness_ros.ml.inputs import input_channels
 from carefulness_ros.ml.model import (
     LABELS,
     CarefulnessBiLSTM,
@@ -174,10 +175,8 @@ def _targets(batch: Sequence[Sample]) -> torch.Tensor:
     return torch.tensor([[1.0, 0.0] if s.label == "C" else [0.0, 1.0] for s in batch])
 
 
-def _inputs(batch: Sequence[Sample], norm: Normalization) -> tuple[torch.Tensor, torch.Tensor]:
-    x, lengths = pad([s.speeds for s in batch])
-    mask = torch.arange(x.shape[1])[None, :, None] < lengths[:, None, None]
-    return norm.apply(x) * mask, lengths
+def _inputs(batch: Sequence[Sample], config: ModelConfig, norm: Normalization) -> tuple[torch.Tensor, torch.Tensor]:
+    return network_input([s.speeds for s in batch], config, norm)
 
 
 def _weights(batch: Sequence[Sample], config: TrainConfig) -> torch.Tensor | None:
@@ -218,7 +217,8 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
 
     With `model_config.members` > 1, an ensemble: the first member is trained on `train_set` and stopped on
     `val_set`, each further one on its own draw of validation subjects (sequences with a random split) from
-    both sets, with its own seed (MEMBERS_SEED_STEP); all share the first member's input normalisation.
+    both sets (the first member's split when they hold fewer than 3 subjects), with its own seed
+    (MEMBERS_SEED_STEP); all share the first member's input normalisation.
     With `init`, training starts from that model's weights and normalisation (its architecture is kept, the
     number of members may differ: member k starts from the init model's member k modulo its members;
     `refit_normalization` z-scores with the new training data instead;
@@ -255,18 +255,18 @@ def _fit_members(train_set: Sequence[Sample], val_set: Sequence[Sample], config:
                  model_config: ModelConfig, progress: bool, init: LoadedModel | None) -> TrainResult:
     """The network, or an ensemble of `model_config.members` networks (see train); no calibration, no test."""
     if init is None or config.refit_normalization:
-        values = np.concatenate([s.speeds for s in train_set]).astype(np.float64)
-        norm = Normalization(float(values.mean()), float(values.std()) or 1.0)
+        norm = Normalization.fit([input_channels(s.speeds, model_config.inputs) for s in train_set])
     else:
         norm = init.normalization
     starts = members_of(init.module) if init is not None else [None]
     single = replace(model_config, members=1)
     pool = list(train_set) + list(val_set)
+    redraws = config.split != "subject" or len({s.subject for s in pool}) >= 3  # else: the same split, new seeds
     fits = []
     for k in tqdm(range(model_config.members), unit="member", desc="ensemble",
                   disable=None if progress and model_config.members > 1 else True):
         member_config = replace(config, seed=config.seed + k * MEMBERS_SEED_STEP)
-        fit_set, stop_set = (list(train_set), list(val_set)) if k == 0 else _redraw(pool, member_config)
+        fit_set, stop_set = (list(train_set), list(val_set)) if k == 0 or not redraws else _redraw(pool, member_config)
         fits.append(_fit(fit_set, stop_set, member_config, single, progress and model_config.members == 1,
                          starts[k % len(starts)], norm))
     first = fits[0]
@@ -299,7 +299,7 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
         return loss_fn(logits, y) if w is None else (weighted_fn(logits, y).mean(1) * w).sum() / w.sum()
 
     val_examples = list(val_set) + ([prefix(s, 0.5) for s in val_set] if config.prefix_augment else [])
-    val_x, val_len = _inputs(val_examples, norm)
+    val_x, val_len = _inputs(val_examples, model_config, norm)
     val_y = _targets(val_examples)
     val_w = _weights(val_examples, config)
     best_loss, best_state, best_epoch, waited = float("inf"), None, 0, 0
@@ -319,7 +319,7 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
         total, correct, seen = 0.0, 0, 0
         for start in range(0, len(order), config.batch_size):
             batch = [epoch_set[i] for i in order[start:start + config.batch_size]]
-            x, lengths = _inputs(batch, norm)
+            x, lengths = _inputs(batch, model_config, norm)
             y = _targets(batch)
             optimizer.zero_grad()
             logits = module(x, lengths)

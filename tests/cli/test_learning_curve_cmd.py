@@ -43,3 +43,17 @@ def test_asking_to_test_on_every_subject_is_one_clear_line(four_subjects: Path, 
                  "--workers", "1")
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert "--test-count must be between 1 and 3 (the data has 4 subjects)" in result.stderr
+
+
+@pytest.mark.parametrize(("extra", "words"), [
+    (["--channels", "speed", "elapsed"], "drop --channels"),  # the init model reads V(t) only
+    (["--members", "0"], "--members must be between 1 and 16"),
+])
+def test_network_options_that_cannot_apply_fail_in_one_line(
+        four_subjects: Path, tmp_path: Path, random_model: Path, extra: list[str], words: str) -> None:
+    out = tmp_path / "curve.json"
+    result = cli("learning-curve", str(four_subjects), "--test-count", "1", "--init", str(random_model),
+                 "--out", str(out), "--workers", "1", *extra)
+    assert result.returncode != 0 and words in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
