@@ -54,6 +54,18 @@ class Harness:
         assert self.spin_until(matched), f"no subscriber matched on {topic}"
         return pub
 
+    def publish_speeds(self, pub: Any, speeds: list[float], rate_hz: int = 15) -> None:
+        """One TangentialVelocity per value, stamped i / rate_hz s, spinning between them."""
+        from carefulness_msgs.msg import TangentialVelocity
+
+        from carefulness_ros.ros.convert import to_time
+
+        for i, v in enumerate(speeds):
+            msg = TangentialVelocity(speed=v, dt=1 / rate_hz)
+            msg.header.stamp = to_time(i * 1_000_000_000 // rate_hz)
+            pub.publish(msg)
+            self.executor.spin_once(timeout_sec=0.005)
+
 
 @contextmanager
 def ros(args: list[str] | None = None) -> Iterator[Harness]:

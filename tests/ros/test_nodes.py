@@ -206,11 +206,7 @@ def test_segmentation_node_emits_movements_when_they_end() -> None:
         out = h.collect(MotionSegment, "carefulness/segments", qos.STAGE)
         pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
         speeds = [0.0] * 5 + [30.0] * 20 + [0.0] * 3 + [25.0] * 5 + [0.0] * 3  # one long, one short
-        for i, v in enumerate(speeds):
-            msg = TangentialVelocity(speed=v, dt=1 / 15)
-            msg.header.stamp = to_time(i * NS // 15)
-            pub.publish(msg)
-            h.executor.spin_once(timeout_sec=0.005)
+        h.publish_speeds(pub, speeds)
         assert h.spin_until(lambda: len(out) >= 1)
         h.spin_until(lambda: False, 0.3)
         assert len(out) == 1

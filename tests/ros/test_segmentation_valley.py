@@ -8,7 +8,6 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 
 from carefulness_ros.ros import qos
-from carefulness_ros.ros.convert import to_time
 from carefulness_ros.ros.segmentation import SegmentationNode
 from tests.ros.harness import ros
 
@@ -34,11 +33,7 @@ def test_the_node_cuts_two_movements_at_the_valley_between_them() -> None:
         pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
         # the arm at 60 px/s twice, someone behind it at 10-12 px/s between: V never falls below tau
         speeds = [0.1] * 5 + [60.0] * 20 + [12.0] * 4 + [10.0] + [12.0] * 6 + [60.0] * 20 + [0.1] * 5
-        for i, v in enumerate(speeds):
-            msg = TangentialVelocity(speed=v, dt=1 / 15)
-            msg.header.stamp = to_time(i * NS // 15)
-            pub.publish(msg)
-            h.executor.spin_once(timeout_sec=0.005)
+        h.publish_speeds(pub, speeds)
         assert h.spin_until(lambda: len(out) >= 2)
         first, second = out[:2]
         assert first.end.sec * NS + first.end.nanosec == 29 * NS // 15  # the valley's lowest sample
