@@ -95,3 +95,6 @@ def test_the_cli_bounds_agree_with_the_model_store() -> None:
 
     assert train_cmd.MAX_MEMBERS == MAX_MEMBERS and 1 <= train_cmd.MEMBERS <= MAX_MEMBERS
     assert set(train_cmd.CALIBRATIONS) == set(ml_train.CALIBRATIONS)
+    from carefulness_ros.ml.inputs import INPUTS
+
+    assert train_cmd.NETWORK_INPUTS == INPUTS and set(train_cmd.INPUTS) <= set(INPUTS)
