@@ -25,6 +25,11 @@ OTHER_WEIGHT = 0.5
 # With --prefix-augment (same data, 5 seeds): final-label accuracy 86.2% -> 84.6% at prefix weight 0.5
 # (83.1% at 1), accuracy with half of each movement seen 50.0% -> 71.7%.
 PREFIX_WEIGHT = 0.5
+# --stretch-augment, measured on the training subjects (3 members, V+elapsed+path, prefix augmentation, subject
+# splits of seeds 0 / 2 / 3) and a tuning Advanced Table set of 6 new subjects (synth seed 41, not G2's):
+# held-out accuracy 80.7 / 82.4 / 80.8 % at 1 (off) / 1.3 / 1.6; on the Advanced Table set accuracy 57.7 / 71.2 /
+# 75.7 %, F1 (NC) 34 / 64 / 73 %. The shipped model uses 1.6; off by default, like --prefix-augment.
+STRETCH_AUGMENT = 1.0
 CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, without importing torch here
 # Measured on the 14 paper training subjects, 5 seeds (each holds out 3 subjects; 959 held-out transports pooled,
 # each seed's model with its own calibration): ECE (10 bins) 0.049 without a temperature, 0.051 with T fitted on
@@ -86,6 +91,11 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
                    "labelled as the whole movement, so provisional labels on a movement under way are good")
     p.add_argument("--prefix-weight", type=float, default=PREFIX_WEIGHT,
                    help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
+    p.add_argument("--stretch-augment", type=float, default=STRETCH_AUGMENT, metavar="MAX",
+                   help="each epoch resample every training sequence in time by a factor drawn log-uniformly from "
+                   "[1/MAX, MAX], its speeds kept (the same movement over a shorter or longer path), so the model "
+                   "leans less on duration where your scenes' paths differ from the training scenario's "
+                   f"(default {STRETCH_AUGMENT:g}; 1 is off)")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
     p.add_argument("--channels", nargs="+", choices=NETWORK_INPUTS, default=None, metavar="CHANNEL",
@@ -160,6 +170,8 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
         raise UserError("--other-weight must be positive")
     if not args.prefix_weight > 0:
         raise UserError("--prefix-weight must be positive")
+    if not 1.0 <= args.stretch_augment <= 3.0:
+        raise UserError("--stretch-augment must be between 1 (off) and 3")
     if args.no_calibration and args.calibration not in (None, "none"):
         raise UserError(f"--no-calibration contradicts --calibration {args.calibration}; give one of them")
     if args.calibration_folds < 2:
@@ -222,7 +234,7 @@ def _configs(args: argparse.Namespace, split: str, init: LoadedModel | None,
 
     train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=split, learning_rate=args.learning_rate,
                                other_weight=args.other_weight, prefix_augment=args.prefix_augment,
-                               prefix_weight=args.prefix_weight,
+                               prefix_weight=args.prefix_weight, stretch_augment=args.stretch_augment,
                                refit_normalization=args.refit_normalization,
                                calibration="none" if args.no_calibration else args.calibration or default,
                                calibration_folds=args.calibration_folds)

@@ -51,6 +51,10 @@ class TrainConfig:
     prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
     prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
     prefix_weight: float = 0.5  # loss weight of a prefix example relative to its whole sequence
+    # each epoch every training sequence is resampled in time by a factor drawn log-uniformly from
+    # [1 / stretch_augment, stretch_augment], its speeds kept: the same movement over a shorter or longer path, so
+    # duration alone stops telling C from NC where paths differ from the training scenario's; 1 = off
+    stretch_augment: float = 1.0
     calibration: str = "validation"  # none | validation | crossfit: where the temperature is fitted (CALIBRATIONS)
     calibration_folds: int = 5  # crossfit: folds over the training and validation subjects (sequences if random)
     refit_normalization: bool = False  # with an init model: z-score with the new training data, not the model's
@@ -186,6 +190,17 @@ def _weights(batch: Sequence[Sample], config: TrainConfig) -> torch.Tensor | Non
     return None if all(w == 1.0 for w in weights) else torch.tensor(weights)
 
 
+def stretch(sample: Sample, factor: float) -> Sample:
+    """The sequence resampled to `factor` times its length (at least 2 samples) by linear interpolation, its
+    speeds unchanged: the same speed profile over a path `factor` times as long."""
+    n = len(sample.speeds)
+    m = max(2, round(n * factor))
+    if m == n or n < 2:
+        return sample
+    speeds = np.interp(np.linspace(0.0, n - 1.0, m), np.arange(n), sample.speeds.astype(np.float64))
+    return replace(sample, speeds=speeds.astype(np.float32))
+
+
 def prefix(sample: Sample, fraction: float) -> Sample:
     """The first `fraction` of a sequence (at least 2 samples), labelled as the whole movement."""
     n = len(sample.speeds)
@@ -287,6 +302,8 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     prefix_rng = np.random.default_rng([config.seed, 1])  # its own stream: the epoch order stays the paper's
+    stretch_rng = np.random.default_rng([config.seed, 2])
+    log_stretch = math.log(config.stretch_augment)
     module = CarefulnessBiLSTM(model_config)
     if initial is not None:
         module.load_state_dict(initial.state_dict())
@@ -313,8 +330,12 @@ def _fit(train_set: Sequence[Sample], val_set: Sequence[Sample], config: TrainCo
     for epoch in bar:
         module.train()
         epoch_set = list(train_set)
+        if log_stretch > 0:
+            epoch_set = [stretch(s, math.exp(float(stretch_rng.uniform(-log_stretch, log_stretch))))
+                         for s in epoch_set]
         if config.prefix_augment:
-            epoch_set += [prefix(s, float(prefix_rng.uniform(config.prefix_min_fraction, 1.0))) for s in train_set]
+            epoch_set += [prefix(s, float(prefix_rng.uniform(config.prefix_min_fraction, 1.0)))
+                          for s in epoch_set[:len(train_set)]]
         order = rng.permutation(len(epoch_set))
         total, correct, seen = 0.0, 0, 0
         for start in range(0, len(order), config.batch_size):

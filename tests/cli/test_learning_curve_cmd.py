@@ -48,6 +48,7 @@ def test_asking_to_test_on_every_subject_is_one_clear_line(four_subjects: Path, 
 @pytest.mark.parametrize(("extra", "words"), [
     (["--channels", "speed", "elapsed"], "drop --channels"),  # the init model reads V(t) only
     (["--members", "0"], "--members must be between 1 and 16"),
+    (["--stretch-augment", "0.5"], "--stretch-augment must be between 1 (off) and 3"),
 ])
 def test_network_options_that_cannot_apply_fail_in_one_line(
         four_subjects: Path, tmp_path: Path, random_model: Path, extra: list[str], words: str) -> None:

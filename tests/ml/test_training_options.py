@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from carefulness_ros.ml.infer import CarefulnessClassifier, pad
 from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
 from carefulness_ros.ml.prefixes import prefix_accuracy, samples_at_fraction, samples_at_time
 from carefulness_ros.ml.store import LoadedModel, load_model, save_model
-from carefulness_ros.ml.train import Sample, TrainConfig, collect_samples, prefix, split_samples, train
+from carefulness_ros.ml.train import Sample, TrainConfig, collect_samples, prefix, split_samples, stretch, train
 
 S = 1_000_000_000
 
@@ -221,3 +222,31 @@ def test_a_random_split_of_very_few_sequences_still_has_a_validation_set() -> No
     assert sorted(s.label for s in val_set if s.is_transport) == ["C", "NC"]
     big = [Sample(np.arange(10, dtype=np.float32), label, "s", "shelves", "b") for label in ("C", "NC") * 50]
     assert [len(p) for p in split_samples(big, TrainConfig(split="random", seed=0))] == [72, 8, 20]  # unchanged
+
+
+def test_stretching_resamples_the_speed_profile_over_a_longer_or_shorter_path() -> None:
+    s = Sample(np.array([0.0, 10.0, 20.0, 10.0, 0.0], np.float32), "NC", "s", "shelves", "b")
+    longer = stretch(s, 2.0)
+    assert len(longer.speeds) == 10 and longer.label == "NC" and longer.speeds.dtype == np.float32
+    assert longer.speeds[0] == 0.0 and longer.speeds[-1] == 0.0 and longer.speeds.max() <= 20.0
+    assert longer.speeds.sum() == pytest.approx(2.0 * s.speeds.sum(), rel=0.15)  # twice the path, same speeds
+    np.testing.assert_allclose(stretch(s, 0.6).speeds, [0.0, 20.0, 0.0])  # 3 samples at 0, 2, 4
+    assert stretch(s, 1.0) is s and len(stretch(s, 0.01).speeds) == 2
+
+
+def test_stretch_augmentation_stops_a_longer_path_from_reading_as_careful() -> None:
+    # careful transports take longer over the same path; a model that learnt duration alone calls a not-careful
+    # transport over a longer path careful (Advanced Table); trained on stretched copies it reads the speeds too
+    samples = _kinematic(6, seed=5)
+    config = TrainConfig(seed=0, epochs=40, calibration="none")
+    train_set, val_set, test_set = split_samples(samples, config)
+    longer_nc = [stretch(s, 1.5) for s in test_set if s.label == "NC"]
+
+    def nc_share(result: object) -> float:
+        predictions = CarefulnessClassifier(result.loaded()).predict_batch([s.speeds for s in longer_nc])
+        return float(np.mean([p.label == "NC" for p in predictions]))
+
+    plain = train(train_set, val_set, test_set, config, progress=False)
+    stretched = train(train_set, val_set, test_set, replace(config, stretch_augment=1.6), progress=False)
+    assert nc_share(stretched) > nc_share(plain) + 0.2
+    assert stretched.test["accuracy"] > 0.75  # the unstretched held-out transports are still read
