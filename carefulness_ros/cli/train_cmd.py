@@ -28,7 +28,7 @@ PREFIX_WEIGHT = 0.5
 # --stretch-augment, measured on the training subjects (3 members, V+elapsed+path, prefix augmentation, subject
 # splits of seeds 0 / 2 / 3) and a tuning Advanced Table set of 6 new subjects (synth seed 41, not G2's):
 # held-out accuracy 80.7 / 82.4 / 80.8 % at 1 (off) / 1.3 / 1.6; on the Advanced Table set accuracy 57.7 / 71.2 /
-# 75.7 %, F1 (NC) 34 / 64 / 73 %. The shipped model uses 1.6; off by default, like --prefix-augment.
+# 75.7 %, F1 (NC) 34 / 64 / 73 %. Off by default, like --prefix-augment, so earlier recipes reproduce.
 STRETCH_AUGMENT = 1.0
 CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, without importing torch here
 # Measured on the 14 paper training subjects, 5 seeds (each holds out 3 subjects; 959 held-out transports pooled,
