@@ -243,6 +243,8 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     config = config or TrainConfig()
     if config.calibration not in CALIBRATIONS:
         raise ValueError(f"calibration {config.calibration!r} is not one of {', '.join(CALIBRATIONS)}")
+    if not config.stretch_augment >= 1.0:
+        raise ValueError(f"stretch_augment {config.stretch_augment} must be at least 1 (1 is off)")
     if init is not None:
         architecture = replace(init.module.config, members=1)
         if model_config is not None and replace(model_config, members=1) != architecture:

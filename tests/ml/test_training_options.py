@@ -19,7 +19,16 @@ from carefulness_ros.ml.infer import CarefulnessClassifier, pad
 from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
 from carefulness_ros.ml.prefixes import prefix_accuracy, samples_at_fraction, samples_at_time
 from carefulness_ros.ml.store import LoadedModel, load_model, save_model
-from carefulness_ros.ml.train import Sample, TrainConfig, collect_samples, prefix, split_samples, stretch, train
+from carefulness_ros.ml.train import (
+    Sample,
+    TrainConfig,
+    TrainResult,
+    collect_samples,
+    prefix,
+    split_samples,
+    stretch,
+    train,
+)
 
 S = 1_000_000_000
 
@@ -232,6 +241,8 @@ def test_stretching_resamples_the_speed_profile_over_a_longer_or_shorter_path() 
     assert longer.speeds.sum() == pytest.approx(2.0 * s.speeds.sum(), rel=0.15)  # twice the path, same speeds
     np.testing.assert_allclose(stretch(s, 0.6).speeds, [0.0, 20.0, 0.0])  # 3 samples at 0, 2, 4
     assert stretch(s, 1.0) is s and len(stretch(s, 0.01).speeds) == 2
+    with pytest.raises(ValueError, match="stretch_augment"):
+        train([s], [s], [], TrainConfig(stretch_augment=0.5), progress=False)
 
 
 def test_stretch_augmentation_stops_a_longer_path_from_reading_as_careful() -> None:
@@ -242,7 +253,7 @@ def test_stretch_augmentation_stops_a_longer_path_from_reading_as_careful() -> N
     train_set, val_set, test_set = split_samples(samples, config)
     longer_nc = [stretch(s, 1.5) for s in test_set if s.label == "NC"]
 
-    def nc_share(result: object) -> float:
+    def nc_share(result: TrainResult) -> float:
         predictions = CarefulnessClassifier(result.loaded()).predict_batch([s.speeds for s in longer_nc])
         return float(np.mean([p.label == "NC" for p in predictions]))
 
