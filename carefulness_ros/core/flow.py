@@ -54,9 +54,15 @@ class FlowConfig:
                                   "starts a new pair (camera gap) [s]", 0.05, 10.0)
     decimation_tolerance: float = field(0.25, "A frame is kept when it arrives no earlier than this fraction "
                                         "of a period before the next 15 Hz tick (absorbs jitter)", 0.0, 0.5)
-    brightness_compensation: bool = field(True, "Scale the earlier frame of each pair to the later one's mean "
+    brightness_compensation: bool = field(True, "Map the earlier frame of each pair onto the later one's "
                                           "brightness before flow (exposure and white-balance flicker, lighting "
-                                          "drift); false is the paper's front end")
+                                          "drift; brightness_model says how); false is the paper's front end")
+    brightness_model: str = field(
+        "tone", "How brightness_compensation maps the earlier frame: tone (a monotone tone curve fitted on each "
+        "pair: the median grey level of each band of earlier levels goes to the median of the same pixels' later "
+        "levels, departing from the global gain by at most the size of the global change; follows cameras whose "
+        "bright colours clip in one channel or whose tone curve bends when the exposure changes) or gain (one "
+        "global gain from the mean brightness)", choices=("tone", "gain"))
     change_gate: float = field(8.0, "Keep flow only where the smoothed frame difference exceeds this many robust "
                                "noise deviations of it (silences flow that no intensity change supports: noise "
                                "along still straight edges, compression); 0 disables (the paper's front end)",
@@ -126,6 +132,45 @@ def match_brightness(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
     if m0 < 1.0 or abs(m1 / m0 - 1.0) < 1e-3:
         return previous
     return cv2.convertScaleAbs(previous, alpha=m1 / m0)
+
+
+TONE_SHIFT = 3  # bands of 2**3 = 8 grey levels
+TONE_BANDS = 256 >> TONE_SHIFT
+TONE_MIN_PIXELS = 30  # a band with fewer pixels of the earlier frame is interpolated from its neighbours
+_LEVELS = np.arange(256, dtype=np.float64)
+
+
+def match_tone(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """`previous` mapped onto `current` by a monotone tone curve (a global photometric change is not motion).
+
+    One global gain leaves a residual wherever a camera's response is not one factor: a bright colour clipping
+    in one channel brightens less than the mean, a tone curve's shoulder compresses. The curve is read off the
+    pair itself: for each band of 8 earlier grey levels, the median of its pixels' earlier levels is mapped to the
+    median of their later ones (robust to the few a movement changes), interpolated between bands and made
+    non-decreasing. A curve may depart from the global gain g at level x by at most |g - 1| x (a clipped channel
+    loses at most the whole brightening), so without a brightness change it is the identity and a moving limb
+    that fills a band cannot pull that band's levels.
+    """
+    m0, m1 = cv2.mean(previous)[0], cv2.mean(current)[0]
+    if m0 < 1.0:
+        return previous
+    gain = m1 / m0
+    band = (previous >> TONE_SHIFT).astype(np.int32).ravel()
+    joint = np.bincount(band * 256 + current.ravel(), minlength=TONE_BANDS * 256).reshape(TONE_BANDS, 256)
+    counts = joint.sum(1)
+    half = (counts[:, None] + 1) // 2
+    # a monotone curve maps the median of a band's earlier levels to the median of their later ones
+    per_level = np.bincount(previous.ravel(), minlength=256).reshape(TONE_BANDS, -1)
+    earlier = np.argmax(np.cumsum(per_level, 1) >= half, axis=1) + (np.arange(TONE_BANDS) << TONE_SHIFT)
+    later = np.argmax(np.cumsum(joint, 1) >= half, axis=1)
+    known = counts >= TONE_MIN_PIXELS
+    if known.sum() < 2:
+        return match_brightness(previous, current)
+    x = earlier[known].astype(np.float64)
+    bound = abs(gain - 1.0) * x
+    departure = np.clip(later[known] - gain * x, -bound, bound)
+    curve = np.maximum.accumulate(np.clip(gain * _LEVELS + np.interp(_LEVELS, x, departure), 0.0, 255.0))
+    return cv2.LUT(previous, np.round(curve).astype(np.uint8))
 
 
 class ChangeGate:
@@ -236,7 +281,10 @@ class OpticalFlowStage:
             self.counters.gaps += 1
             return None
         if self.config.brightness_compensation:
-            previous = match_brightness(previous, gray)
+            if self.config.brightness_model == "tone":
+                previous = match_tone(previous, gray)
+            else:
+                previous = match_brightness(previous, gray)
         flow = self._flow(previous, gray)
         if self._gate is not None:  # flow where nothing changed is zeroed (bitwise: 0.3 ms, a boolean index 2.7)
             flow = cv2.bitwise_and(flow, flow, mask=self._gate.mask(previous, gray))

@@ -207,12 +207,23 @@ def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConf
     return dataclasses.replace(base, **changes)
 
 
+# Fields added after models were first released, with the value every card written before them was trained on
+# (a card that lacks one read the features its way, not with the new default)
+BEFORE_FIELD = {"flow": {"brightness_model": "gain"}}
+
+
 def card_front_end(features: dict[str, Any]) -> PipelineConfig:
     """The front end a model card's `features` section records: its `pipeline` dict over the named front end
     (cards without it: that front end, `front_end`, default paper, with the card's flow method)."""
     base = front_end(str(features.get("front_end", "paper")), str(features.get("flow_method", "farneback")))
     recorded = features.get("pipeline")
-    return base if recorded is None else config_from_dict(recorded, base)
+    if recorded is None:
+        return base
+    recorded = {k: dict(v) if isinstance(v, dict) else v for k, v in recorded.items()}
+    for section, olds in BEFORE_FIELD.items():
+        if isinstance(recorded.get(section), dict):
+            recorded[section] = olds | recorded[section]
+    return config_from_dict(recorded, base)
 
 
 def differences(a: PipelineConfig, b: PipelineConfig) -> list[tuple[str, Any, Any]]:

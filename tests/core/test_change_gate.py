@@ -3,13 +3,14 @@ straight edges, flicker, compression, and limbs moving in opposite directions.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
 import numpy as np
 import pytest
 
-from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage
+from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage, match_brightness, match_tone
 from carefulness_ros.core.pipeline import FeaturePipeline, front_end
 from carefulness_ros.core.velocity import RegionConfig, VelocityStage
 
@@ -126,3 +127,69 @@ def test_a_large_movement_that_starts_in_a_still_scene_keeps_its_region() -> Non
     speeds = moving_speeds([(30.0, 0.0)], RegionConfig(), size=190)
     assert min(speeds) > 5.25
     assert np.median(speeds) == pytest.approx(30.0, rel=0.15)
+
+
+def clipping_scene() -> np.ndarray:
+    """The edge scene in colour with a bright box whose blue and green channels sit just under saturation."""
+    img = cv2.cvtColor(edge_scene(), cv2.COLOR_GRAY2BGR).astype(np.float32)
+    img[120:200, 200:260] = (245.0, 245.0, 170.0)  # BGR: a brighter exposure clips two of its channels
+    return img
+
+
+def colour_camera(img: np.ndarray, rng: np.random.Generator, gain: float) -> np.ndarray:
+    """Per-channel gain and clipping (as a sensor), noise, JPEG, decoded grey (as the flow node decodes)."""
+    noisy = np.clip(img * gain + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    _, buf = cv2.imencode(".jpg", noisy, [cv2.IMWRITE_JPEG_QUALITY, 75])
+    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+
+
+def flicker_speeds(model: str, moving: bool = False) -> list[float]:
+    rng = np.random.default_rng(5)
+    scene = clipping_scene()
+    pipeline = FeaturePipeline(dataclasses.replace(front_end("default"), flow=FlowConfig(brightness_model=model)))
+    speeds = []
+    for i in range(150):
+        t = i / 30
+        img = scene
+        if moving:  # the bright box slides right at 45 px/s
+            img = cv2.warpAffine(scene, np.float32([[1, 0, 45.0 * t - 60], [0, 1, 0]]), (320, 240),
+                                 borderMode=cv2.BORDER_REPLICATE)
+        gain = 1.0 + 0.09 * math.sin(2 * math.pi * 9.7 * t)  # mains flicker beating with the frame rate
+        result = pipeline.update(round(t * NS), colour_camera(img, rng, gain))
+        if result is not None and result.velocity is not None and t > 0.5:
+            speeds.append(result.velocity.speed)
+    return speeds
+
+
+def test_a_bright_colour_clipping_in_one_channel_under_flicker_reads_as_rest_with_the_tone_curve() -> None:
+    """One global gain cannot follow a colour whose red channel clips: its grey level brightens less, and the
+    residual along its outline moves (the false segments of still test sessions); the tone curve follows it."""
+    gain_only = flicker_speeds("gain")
+    tone = flicker_speeds("tone")
+    assert sum(v > 5.25 for v in gain_only) >= 10, np.round(gain_only, 1)
+    assert max(tone) < 5.25, np.round(tone, 1)
+
+
+def test_the_tone_curve_keeps_the_speed_of_a_moving_bright_object_under_flicker() -> None:
+    tone = flicker_speeds("tone", moving=True)
+    assert min(tone) > 5.25
+    assert np.median(tone) == pytest.approx(45.0, rel=0.15)
+
+
+def test_the_tone_curve_undoes_a_global_gain_and_a_bent_response() -> None:
+    rng = np.random.default_rng(1)
+    ramp = np.tile(np.linspace(5.0, 250.0, 320), (240, 1))  # every grey level present, as in a real scene
+    previous = np.clip(ramp + rng.normal(0, 3.0, ramp.shape), 0, 255).astype(np.uint8)
+    levels = previous.astype(np.float64)
+    inner = (previous >= 16) & (previous <= 240)  # the ends have too few pixels to pin the curve
+    def response(light: np.ndarray) -> np.ndarray:  # a camera's tone curve with a shoulder (concave)
+        return 255.0 * (1.0 - np.exp(-light / 120.0)) / (1.0 - np.exp(-255.0 / 120.0))
+
+    light = -120.0 * np.log(1.0 - levels / 255.0 * (1.0 - np.exp(-255.0 / 120.0)))
+    darker = np.clip(response(0.85 * light), 0, 255)  # 15 % less exposure through the shoulder
+    for current in (np.clip(levels * 0.93, 0, 255), darker):
+        current8 = np.round(current).astype(np.uint8)
+        tone = match_tone(previous, current8).astype(np.float64)
+        assert np.abs(tone - current)[inner].max() <= 1.0
+    gain = match_brightness(previous, current8).astype(np.float64)
+    assert np.abs(gain - current)[inner].max() > 6  # what one gain leaves of the bent response

@@ -12,6 +12,7 @@ from carefulness_ros.core.pipeline import PipelineConfig, front_end
 from carefulness_ros.io.params_file import (
     STAGES,
     ParamsFileError,
+    card_front_end,
     config_from_dict,
     config_to_dict,
     differences,
@@ -110,3 +111,14 @@ def test_the_card_dict_round_trips_and_tolerates_other_versions() -> None:
     data["region"]["magnitude_threshold"] = -5.0
     with pytest.raises(ValueError, match=r"region\.magnitude_threshold"):
         config_from_dict(data, paper)
+
+
+def test_a_card_written_before_the_tone_curve_reads_as_trained_with_one_global_gain() -> None:
+    """Cards of earlier releases have no flow.brightness_model: their features were compensated by one gain, so
+    running them with today's default (the tone curve) must show as a difference, not pass as the same."""
+    today = config_to_dict(PipelineConfig())
+    assert card_front_end({"front_end": "default", "pipeline": today}).flow.brightness_model == "tone"
+    del today["flow"]["brightness_model"]
+    old = card_front_end({"front_end": "default", "pipeline": today})
+    assert old.flow.brightness_model == "gain"
+    assert ("flow.brightness_model", "gain", "tone") in differences(old, PipelineConfig())
