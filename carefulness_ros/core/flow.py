@@ -155,12 +155,12 @@ def match_tone(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
     if m0 < 1.0:
         return previous
     gain = m1 / m0
-    band = (previous >> TONE_SHIFT).astype(np.int32).ravel()
-    joint = np.bincount(band * 256 + current.ravel(), minlength=TONE_BANDS * 256).reshape(TONE_BANDS, 256)
+    # OpenCV's histograms (counts exact in float32): a third of numpy's bincount time
+    joint = cv2.calcHist([previous, current], [0, 1], None, [TONE_BANDS, 256], [0, 256, 0, 256])
     counts = joint.sum(1)
     half = (counts[:, None] + 1) // 2
     # a monotone curve maps the median of a band's earlier levels to the median of their later ones
-    per_level = np.bincount(previous.ravel(), minlength=256).reshape(TONE_BANDS, -1)
+    per_level = cv2.calcHist([previous], [0], None, [256], [0, 256]).reshape(TONE_BANDS, -1)
     earlier = np.argmax(np.cumsum(per_level, 1) >= half, axis=1) + (np.arange(TONE_BANDS) << TONE_SHIFT)
     later = np.argmax(np.cumsum(joint, 1) >= half, axis=1)
     known = counts >= TONE_MIN_PIXELS
