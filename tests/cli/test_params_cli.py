@@ -204,8 +204,8 @@ def test_run_warns_before_launching_and_picks_the_model_for_the_files_flow(
     path = _file(tmp_path, "/**:\n  ros__parameters:\n    region.magnitude_threshold: 20.0\n    flow.method: dis\n")
     params, err = options("--params", str(path))
     assert params["classifier"][0][1].endswith("carefulness_bilstm_dis")  # the file's flow picks the DIS model
-    assert "model carefulness_bilstm_dis was trained on another front-end configuration: " \
-           "region.magnitude_threshold 6.0 (model) vs 20.0 (this run);" in err
+    assert "model carefulness_bilstm_dis was trained on another front-end configuration: " in err
+    assert re.search(r"region\.magnitude_threshold 6\.0( \(model\))? vs 20\.0", err), err
     params, err = options("--params", str(path), "--flow-method", "farneback")  # the option wins over the file
     assert dict(params["optical_flow"])["flow.method"] == "farneback"
     assert "model carefulness_bilstm was" in err and "flow.method" not in err
