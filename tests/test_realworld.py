@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
+import pytest
+
+from carefulness_ros.core.pipeline import PipelineConfig
 from carefulness_ros.core.segmentation import SegmentationConfig
 from carefulness_ros.io.extract import extract
 from carefulness_ros.io.video import import_video
@@ -23,10 +27,13 @@ def _inside_motion(start: float, end: float) -> bool:
     return any(s - TOLERANCE_S - LEAD_S <= start and end <= e + TOLERANCE_S for s, e in BOTTLE_MOVING)
 
 
-def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path) -> None:
+@pytest.mark.parametrize("reversal_test", [False, True])
+def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path, reversal_test: bool) -> None:
     bag = tmp_path / "bottle"
     import_video(realworld("bottle-detection.mp4"), bag, progress=False)
-    f = extract(bag, use_cache=False)
+    config = PipelineConfig()
+    config = dataclasses.replace(config, region=dataclasses.replace(config.region, reversal_test=reversal_test))
+    f = extract(bag, config, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
     assert all(_inside_motion(a, b) for a, b in spans), spans  # none in the still periods
     # exactly one segment for each arm movement

@@ -10,12 +10,14 @@ import numpy as np
 
 from carefulness_ros.core.config import field, validate
 from carefulness_ros.core.errors import ConfigError
-from carefulness_ros.core.flow import to_float32
+from carefulness_ros.core.flow import NS_PER_S, to_float32
+
+REVERSAL_SPAN = 3  # reversal_test compares with a previous sample at most this many frame intervals back
 
 
 @dataclass(frozen=True)
 class RegionConfig:
-    """How the moving region is cut out of the flow field (defaults measured; see README 'Moving region')."""
+    """How the moving region is cut out of the flow field (defaults measured; README 'The front end')."""
 
     magnitude_threshold: float = field(
         6.0, "A pixel starts to count as moving when its flow magnitude exceeds this [px/s]", 0.0, 10000.0)
@@ -35,6 +37,11 @@ class RegionConfig:
         choices=("quantile", "signed", "absolute"))
     speed_quantile: float = field(
         0.9, "The quantile of the flow magnitude over the region that region_speed=quantile reads", 0.0, 1.0)
+    reversal_test: bool = field(
+        False, "Drop pixels whose flow points back against their own flow of the previous sample (more than 120 "
+        "degrees apart, both above the threshold): an edge that toggles by a pixel and back, as a resting arm "
+        "does when drawn in whole pixels or re-quantised by strong compression, flickers in place, while a limb "
+        "that moves keeps its direction from one sample to the next (README 'The front end')")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -87,19 +94,31 @@ class VelocityStage:
         self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)) if k > 1 else None
         self._was_moving = False
         self._squared: np.ndarray = np.zeros((0, 0), np.float32)
+        self._previous: np.ndarray | None = None  # the last flow field and its stamp, for reversal_test
+        self._previous_ns = 0
+        self.mask: np.ndarray | None = None  # the moving region of the last update (uint8, 1 = moving)
 
-    def moving_region(self, flow: np.ndarray, threshold: float | None = None) -> np.ndarray:
-        """uint8 mask (1 = moving) of the pixels that belong to significant motion."""
+    def moving_region(self, flow: np.ndarray, threshold: float | None = None,
+                      previous: np.ndarray | None = None) -> np.ndarray:
+        """uint8 mask (1 = moving) of the pixels that belong to significant motion; with `previous` (the last
+        flow field) pixels whose motion reverses against it are left out (RegionConfig.reversal_test)."""
         c = self.config
         flow = to_float32(flow)  # no copy when update() already converted it
         # squared magnitudes in numpy: exactly rounded elementwise, so the same field gives the same bits
         # wherever its memory lies (OpenCV's magnitude differs by an ulp between its vector and scalar paths)
         u, v = flow[..., 0], flow[..., 1]
         squared = self._squared = u * u + v * v  # kept for _region_speed
-        limit = c.magnitude_threshold if threshold is None else threshold
-        mask: np.ndarray = (squared > np.float32(limit) * np.float32(limit)).view(np.uint8)
+        limit = np.float32(c.magnitude_threshold if threshold is None else threshold)
+        mask: np.ndarray = (squared > limit * limit).view(np.uint8)
         if self._kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+        if previous is not None and previous.shape == flow.shape:
+            pu, pv = previous[..., 0], previous[..., 1]
+            dot = u * pu + v * pv
+            before = pu * pu + pv * pv
+            # cos(angle) < -0.5 without a square root: dot < 0 and dot^2 > 0.25 |flow|^2 |previous|^2
+            back = (dot < 0) & (dot * dot > np.float32(0.25) * squared * before) & (before > limit * limit)
+            mask = mask & (~back).view(np.uint8)
         if c.min_component_area > 1 and mask.any():
             _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
             keep = stats[:, cv2.CC_STAT_AREA] >= c.min_component_area
@@ -116,7 +135,13 @@ class VelocityStage:
             self.counters.non_finite_flows += 1
             flow = np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0)
         c = self.config
-        mask = self.moving_region(flow, c.release_threshold if self._was_moving else c.magnitude_threshold)
+        previous = self._previous
+        if previous is not None and not 0 < stamp_ns - self._previous_ns <= REVERSAL_SPAN * dt_s * NS_PER_S:
+            previous = None  # only the sample just before says where this motion came from, not one from before a gap
+        if c.reversal_test:
+            self._previous, self._previous_ns = flow.copy(), stamp_ns  # the next sample compares with this one
+        mask = self.mask = self.moving_region(
+            flow, c.release_threshold if self._was_moving else c.magnitude_threshold, previous)
         area = int(cv2.countNonZero(mask))
         fraction = area / mask.size
         u = v = s = 0.0
@@ -142,8 +167,9 @@ class VelocityStage:
         return math.sqrt(float(np.partition(squared, k)[k]))
 
     def reset(self) -> None:
-        """Forget whether the previous sample was moving."""
+        """Forget whether the previous sample was moving, and its flow."""
         self._was_moving = False
+        self._previous = None
 
 
 def _geometry(mask: np.ndarray, area: int) -> tuple[float, float, float, float]:

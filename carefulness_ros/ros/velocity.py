@@ -53,8 +53,8 @@ class VelocityNode(Node):
             self._monitor.warn("nonfinite", "a flow field held NaN/inf values; they were read as no motion "
                                "(count in /diagnostics as stage_invalid_non_finite)")
         self._pub.publish(velocity_to_msg(sample, msg.header.frame_id))
-        if self._mask_pub.get_subscription_count() > 0:
-            mask = self._stage.moving_region(flow) * 255
+        if self._mask_pub.get_subscription_count() > 0 and self._stage.mask is not None:
+            mask = self._stage.mask * 255  # the region this sample's speed was read from
             out = Image(height=mask.shape[0], width=mask.shape[1], encoding="mono8", step=mask.shape[1])
             out.header = msg.header
             out.data = mask.tobytes()

@@ -86,3 +86,85 @@ def test_a_still_noisy_jpeg_scene_gives_no_segment(sigma: float, quality: int) -
         assert segmenter.update(v.stamp_ns, v.speed) is None
     assert np.median(rest) < 5.25
     assert segmenter.counters.segments == 0
+
+
+def _toggling_bar(frames: int) -> list[np.ndarray]:
+    """A bright diagonal bar drawn in whole pixels, one pixel to the right on every other frame: an edge that
+    flickers in place as a resting arm's does when it sways by less than a pixel."""
+    out = []
+    for i in range(frames):
+        image = np.full((240, 320, 3), 90, np.uint8)
+        shift = i % 2
+        pts = np.array([[100 + shift, 60], [112 + shift, 60], [202 + shift, 180], [190 + shift, 180]], np.int32)
+        cv2.fillConvexPoly(image, pts, (220, 220, 220), lineType=cv2.LINE_8)
+        out.append(image)
+    return out
+
+
+def _run(frames: list[np.ndarray], config: RegionConfig, fps: float = 15.0) -> tuple[list[float], list[float]]:
+    """V(t) of the frames after 10 at rest, and the durations of the segments cut from it."""
+    flow, velocity, segmenter = OpticalFlowStage(), VelocityStage(config), Segmenter()
+    speeds, durations = [], []
+    frames = [frames[0]] * 10 + frames  # the scene at rest first: the segmenter waits for rest
+    for i, image in enumerate(frames):
+        sample = flow.update(round(i * NS / fps), image)
+        if sample is None:
+            continue
+        v = velocity.update(sample.stamp_ns, sample.flow, sample.dt_s)
+        if i >= 10:
+            speeds.append(v.speed)
+        if (segment := segmenter.update(v.stamp_ns, v.speed)) is not None:
+            durations.append(segment.duration_s)
+    for k in range(20):  # then nothing moves: an open movement ends
+        stamp = round((len(frames) + k) * NS / fps)
+        v = velocity.update(stamp, np.zeros((240, 320, 2), np.float32), 1 / fps)
+        if (segment := segmenter.update(v.stamp_ns, v.speed)) is not None:
+            durations.append(segment.duration_s)
+    return speeds, durations
+
+
+def test_an_edge_toggling_in_place_is_a_movement_without_the_reversal_test_and_none_with_it() -> None:
+    frames = _toggling_bar(45)  # 3 s at 15 Hz
+    speeds, segments = _run(frames, RegionConfig())
+    assert np.mean(np.array(speeds) > 5.25) > 0.9 and len(segments) == 1  # 15 px/s for 3 s: a movement
+    speeds, segments = _run(frames, RegionConfig(reversal_test=True))
+    assert np.mean(np.array(speeds) > 5.25) < 0.1 and segments == []  # only the first toggle passes
+
+
+def test_the_reversal_test_keeps_a_patch_that_moves_on_and_turns_back() -> None:
+    rng = np.random.default_rng(2)
+    texture = rng.integers(40, 220, (60, 60, 3)).astype(np.uint8)
+    texture = cv2.GaussianBlur(texture, (0, 0), 1.5)
+    frames = []
+    for i in range(60):  # 2 s to the right at 60 px/s, 2 s back
+        x = 60 + round(4 * (i if i < 30 else 60 - i))
+        image = np.full((240, 320, 3), 100, np.uint8)
+        image[90:150, x:x + 60] = texture
+        frames.append(image)
+    plain, plain_segments = _run(frames, RegionConfig())
+    tested, tested_segments = _run(frames, RegionConfig(reversal_test=True))
+    assert np.mean(np.array(plain) > 5.25) > 0.9 and plain_segments == [pytest.approx(4.0, abs=0.15)]
+    # the same speeds wherever the patch keeps its direction; only the sample of the turn is lost
+    assert np.sum(np.abs(np.array(tested) - np.array(plain)) > 1e-3) == 1
+    # so a turn without a stop (a real hand stops to turn, and tau cuts there anyway) cuts it into its strokes
+    assert tested_segments == [pytest.approx(2.0, abs=0.15)] * 2
+
+
+def test_reset_forgets_the_previous_flow() -> None:
+    flow = np.zeros((240, 320, 2), np.float32)
+    flow[100:160, 100:180] = (30.0, 0.0)
+    stage = VelocityStage(RegionConfig(reversal_test=True))
+    stage.update(0, flow, 1 / 15)
+    assert stage.update(NS // 15, -flow, 1 / 15).moving_fraction == 0.0  # straight back: left out
+    stage.reset()
+    assert stage.update(2 * NS // 15, flow, 1 / 15).moving_fraction > 0.0  # nothing to compare with
+    assert stage.mask is not None and stage.mask.sum() == 60 * 80
+
+
+def test_the_reversal_test_compares_only_with_the_sample_just_before() -> None:
+    flow = np.zeros((240, 320, 2), np.float32)
+    flow[100:160, 100:180] = (30.0, 0.0)
+    stage = VelocityStage(RegionConfig(reversal_test=True))
+    stage.update(0, flow, 1 / 15)
+    assert stage.update(NS, -flow, 1 / 15).moving_fraction > 0.0  # a second later: not a toggle, a new motion
+    assert stage.update(NS + NS // 15, flow, 1 / 15).moving_fraction == 0.0  # the next sample: straight back
