@@ -218,7 +218,8 @@ def test_through_ros_gives_the_provisional_labels_of_offline_evaluation(short_ba
     offline, live = tmp_path / "offline.json", tmp_path / "live.json"
     r1 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(offline))
     assert r1.returncode == 0, r1.stderr
-    r2 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(live), "--through-ros")
+    r2 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(live), "--through-ros",
+             "--rate", "0.5")  # half real time: a slow machine's graph still sees every frame (camera QoS keeps 1)
     assert r2.returncode == 0, r2.stderr
     a, b = json.loads(offline.read_text())["provisional"], json.loads(live.read_text())["provisional"]
     assert sum(x["status"] == "provisional" for x in a) >= 10
