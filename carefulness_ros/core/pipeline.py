@@ -72,6 +72,6 @@ def front_end(name: str, flow_method: str = "farneback") -> PipelineConfig:
         return PipelineConfig(
             flow=FlowConfig(method=flow_method, brightness_compensation=False, change_gate=0.0),
             region=RegionConfig(magnitude_threshold=20.0, release_threshold=12.0, min_component_area=60,
-                                min_area_fraction=0.003, region_speed="signed"),
+                                min_area_fraction=0.003, region_speed="signed", reversal_test=False),
             segmentation=SegmentationConfig(onset_lead_samples=0))
     raise ValueError(f"unknown front end {name!r}; use one of {', '.join(FRONT_ENDS)}")

@@ -38,7 +38,7 @@ class RegionConfig:
     speed_quantile: float = field(
         0.9, "The quantile of the flow magnitude over the region that region_speed=quantile reads", 0.0, 1.0)
     reversal_test: bool = field(
-        False, "Drop pixels whose flow points back against their own flow of the previous sample (more than 120 "
+        True, "Drop pixels whose flow points back against their own flow of the previous sample (more than 120 "
         "degrees apart, both above the threshold): an edge that toggles by a pixel and back, as a resting arm "
         "does when drawn in whole pixels or re-quantised by strong compression, flickers in place, while a limb "
         "that moves keeps its direction from one sample to the next (README 'The front end')")
@@ -112,13 +112,15 @@ class VelocityStage:
         mask: np.ndarray = (squared > limit * limit).view(np.uint8)
         if self._kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
-        if previous is not None and previous.shape == flow.shape:
-            pu, pv = previous[..., 0], previous[..., 1]
+        if previous is not None and previous.shape == flow.shape and mask.any():
+            x, y, w, h = cv2.boundingRect(mask)  # only the region's pixels can leave it
+            box = (slice(y, y + h), slice(x, x + w))
+            u, v, pu, pv = u[box], v[box], previous[box][..., 0], previous[box][..., 1]
             dot = u * pu + v * pv
             before = pu * pu + pv * pv
             # cos(angle) < -0.5 without a square root: dot < 0 and dot^2 > 0.25 |flow|^2 |previous|^2
-            back = (dot < 0) & (dot * dot > np.float32(0.25) * squared * before) & (before > limit * limit)
-            mask = mask & (~back).view(np.uint8)
+            back = (dot < 0) & (dot * dot > np.float32(0.25) * squared[box] * before) & (before > limit * limit)
+            mask[box] &= (~back).view(np.uint8)
         if c.min_component_area > 1 and mask.any():
             _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
             keep = stats[:, cv2.CC_STAT_AREA] >= c.min_component_area

@@ -125,7 +125,7 @@ def _run(frames: list[np.ndarray], config: RegionConfig, fps: float = 15.0) -> t
 
 def test_an_edge_toggling_in_place_is_a_movement_without_the_reversal_test_and_none_with_it() -> None:
     frames = _toggling_bar(45)  # 3 s at 15 Hz
-    speeds, segments = _run(frames, RegionConfig())
+    speeds, segments = _run(frames, RegionConfig(reversal_test=False))
     assert np.mean(np.array(speeds) > 5.25) > 0.9 and len(segments) == 1  # 15 px/s for 3 s: a movement
     speeds, segments = _run(frames, RegionConfig(reversal_test=True))
     assert np.mean(np.array(speeds) > 5.25) < 0.1 and segments == []  # only the first toggle passes
@@ -141,7 +141,7 @@ def test_the_reversal_test_keeps_a_patch_that_moves_on_and_turns_back() -> None:
         image = np.full((240, 320, 3), 100, np.uint8)
         image[90:150, x:x + 60] = texture
         frames.append(image)
-    plain, plain_segments = _run(frames, RegionConfig())
+    plain, plain_segments = _run(frames, RegionConfig(reversal_test=False))
     tested, tested_segments = _run(frames, RegionConfig(reversal_test=True))
     assert np.mean(np.array(plain) > 5.25) > 0.9 and plain_segments == [pytest.approx(4.0, abs=0.15)]
     # the same speeds wherever the patch keeps its direction; only the sample of the turn is lost

@@ -122,3 +122,15 @@ def test_a_card_written_before_the_tone_curve_reads_as_trained_with_one_global_g
     old = card_front_end({"front_end": "default", "pipeline": today})
     assert old.flow.brightness_model == "gain"
     assert ("flow.brightness_model", "gain", "tone") in differences(old, PipelineConfig())
+
+
+def test_a_card_written_before_the_reversal_test_reads_as_trained_without_it() -> None:
+    """region.reversal_test is on by default since the models were retrained with it; a card that lacks the field
+    was trained on features without it, and running it today must show as a difference."""
+    today = config_to_dict(PipelineConfig())
+    assert PipelineConfig().region.reversal_test and not front_end("paper").region.reversal_test
+    assert card_front_end({"front_end": "default", "pipeline": today}).region.reversal_test
+    del today["region"]["reversal_test"]
+    old = card_front_end({"front_end": "default", "pipeline": today})
+    assert not old.region.reversal_test
+    assert differences(old, PipelineConfig()) == [("region.reversal_test", False, True)]
