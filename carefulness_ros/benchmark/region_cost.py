@@ -20,7 +20,7 @@ import numpy as np
 from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
 from carefulness_ros.core.velocity import RegionConfig, VelocityStage
 from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader
-from carefulness_ros.io.errors import IoError
+from carefulness_ros.io.errors import ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
 
@@ -34,7 +34,11 @@ def flow_fields(bag: Path, count: int) -> list[tuple[int, np.ndarray, float]]:
         if not pipeline.accepts(frame.stamp_ns):
             pipeline.flow.skip()
             continue
-        sample = pipeline.flow.update(frame.stamp_ns, message_to_gray(frame.msg))
+        try:
+            gray = message_to_gray(frame.msg)
+        except ImageError:
+            continue  # a frame that does not decode is skipped, as the extraction skips it
+        sample = pipeline.flow.update(frame.stamp_ns, gray)
         if sample is not None:
             out.append((sample.stamp_ns, sample.flow, sample.dt_s))
         if len(out) >= count:
