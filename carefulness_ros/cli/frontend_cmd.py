@@ -57,7 +57,10 @@ def run(args: argparse.Namespace) -> int:
                         "an empty one for a recording in which nobody moves), so there is nothing to score against")
     summary = summarize(scores, config)
     summary["front_end_name"] = args.front_end
-    print(format_summary(summary, args.front_end))
+    if args.params is not None:
+        summary["params_file"] = str(args.params)
+    # the table's column names what was scored: the named front end and, with --params, the file over it
+    print(format_summary(summary, args.front_end + (f" + {args.params.name}" if args.params is not None else "")))
     if "speed_vs_truth" in summary:
         a = summary["speed_vs_truth"]
         print(f"V(t) vs true image speed: r = {_fmt(a['moving_r'])} while moving, median ratio "

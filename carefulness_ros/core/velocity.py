@@ -13,6 +13,9 @@ from carefulness_ros.core.errors import ConfigError
 from carefulness_ros.core.flow import NS_PER_S, to_float32
 
 REVERSAL_SPAN = 3  # reversal_test compares with a previous sample at most this many frame intervals back
+# follow_radius moves the followed point only once the region has moved this many samples in a row: a flicker
+# of a sample or two (noise, a compression artefact) does not take it away from the hand
+FOLLOW_SETTLE_SAMPLES = 3
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,17 @@ class RegionConfig:
         "degrees apart, both above the threshold): an edge that toggles by a pixel and back, as a resting arm "
         "does when drawn in whole pixels or re-quantised by strong compression, flickers in place, while a limb "
         "that moves keeps its direction from one sample to the next (README 'The front end')")
+    follow_radius: float = field(
+        0.0, "Follow the hand: keep only the moving blobs whose bounding box comes within this distance [px] of "
+        "the point where the region last moved fastest (updated once it has moved 3 samples in a row; given up "
+        "near the image border), so that "
+        "someone walking by or other motion elsewhere in the room neither holds V(t) above tau at rest nor glues "
+        "movements together; it loses movements that start away from that point; 0 keeps every blob (README "
+        "'The front end')", 0.0, 10000.0)
+    follow_timeout_s: float = field(
+        3.0, "With follow_radius: after this long with blobs moving only away from the followed point (or a gap "
+        "in the stream this long), the point is given up and every blob is kept until the region moves again "
+        "[s]", 0.0, 3600.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -97,6 +111,10 @@ class VelocityStage:
         self._previous: np.ndarray | None = None  # the last flow field and its stamp, for reversal_test
         self._previous_ns = 0
         self.mask: np.ndarray | None = None  # the moving region of the last update (uint8, 1 = moving)
+        self.follow: tuple[float, float] | None = None  # follow_radius: where the region last moved fastest (x, y)
+        self._away_ns: int | None = None  # follow_radius: stamp of the first sample with blobs only away from it
+        self._last_ns: int | None = None
+        self._moving_run = 0
 
     def moving_region(self, flow: np.ndarray, threshold: float | None = None,
                       previous: np.ndarray | None = None) -> np.ndarray:
@@ -142,8 +160,11 @@ class VelocityStage:
             previous = None  # only the sample just before says where this motion came from, not one from before a gap
         if c.reversal_test:
             self._previous, self._previous_ns = flow.copy(), stamp_ns  # the next sample compares with this one
-        mask = self.mask = self.moving_region(
-            flow, c.release_threshold if self._was_moving else c.magnitude_threshold, previous)
+        mask = self.moving_region(flow, c.release_threshold if self._was_moving else c.magnitude_threshold, previous)
+        if c.follow_radius > 0:
+            mask = self._followed(mask, stamp_ns)
+        self._last_ns = stamp_ns
+        self.mask = mask
         area = int(cv2.countNonZero(mask))
         fraction = area / mask.size
         u = v = s = 0.0
@@ -153,8 +174,15 @@ class VelocityStage:
             u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2])
             s = self._region_speed(flow, mask, u, v)
             geometry = _geometry(mask, area)
+            if c.follow_radius > 0:
+                self._moving_run += 1
+                if self._moving_run >= FOLLOW_SETTLE_SAMPLES:
+                    self.follow = self._fastest_point(mask)
+                    if self.follow is not None and _near_border(self.follow, mask.shape, c.follow_radius):
+                        self.follow = None  # the hand is leaving the picture: it may come back anywhere
         else:
             fraction = 0.0
+            self._moving_run = 0
         return VelocitySample(stamp_ns, u, v, tangential_velocity(s, 0.0, dt_s), dt_s, fraction, *geometry)
 
     def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float) -> float:
@@ -168,10 +196,56 @@ class VelocityStage:
         k = min(len(squared) - 1, int(c.speed_quantile * (len(squared) - 1) + 0.5))
         return math.sqrt(float(np.partition(squared, k)[k]))
 
+    def _followed(self, mask: np.ndarray, stamp_ns: int) -> np.ndarray:
+        """follow_radius: the blobs of `mask` near the followed point (all of them while no point is followed)."""
+        c = self.config
+        if self._last_ns is not None and stamp_ns - self._last_ns > c.follow_timeout_s * NS_PER_S:
+            self.follow, self._away_ns, self._moving_run = None, None, 0  # after a gap the person may be anywhere
+        if self.follow is None or not mask.any():
+            return mask
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        x, y, w, h = (stats[1:, i].astype(np.float64) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                                  cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        fx, fy = self.follow
+        dx = np.maximum(np.maximum(x - fx, fx - (x + w - 1)), 0.0)  # from the point to each blob's bounding box
+        dy = np.maximum(np.maximum(y - fy, fy - (y + h - 1)), 0.0)
+        near = np.hypot(dx, dy) <= c.follow_radius
+        if near.all():
+            self._away_ns = None
+            return mask
+        if not near.any():
+            if self._away_ns is None:
+                self._away_ns = stamp_ns
+            if stamp_ns - self._away_ns >= c.follow_timeout_s * NS_PER_S:  # a wrong point, or the person moved
+                self.follow, self._away_ns, self._moving_run = None, None, 0
+                return mask
+            return np.zeros_like(mask)
+        self._away_ns = None
+        keep = np.concatenate([[False], near])
+        return keep.view(np.uint8)[labels]
+
+    def _fastest_point(self, mask: np.ndarray) -> tuple[float, float] | None:
+        """Centroid of the region's pixels moving at least 0.95 times its speed_quantile of the magnitude (0.9
+        of its square): the fast part, the hand while the arm moves. Computed inside the region's bounding box."""
+        x, y, w, h = cv2.boundingRect(mask)
+        inside = mask[y:y + h, x:x + w].view(bool)
+        squared = self._squared[y:y + h, x:x + w]
+        values = squared[inside]
+        k = min(len(values) - 1, int(self.config.speed_quantile * (len(values) - 1) + 0.5))
+        level = float(np.partition(values, k)[k])
+        ys, xs = np.nonzero((squared >= np.float32(0.9 * level)) & inside)
+        return (x + float(xs.mean()), y + float(ys.mean())) if len(xs) else self.follow
+
     def reset(self) -> None:
-        """Forget whether the previous sample was moving, and its flow."""
+        """Forget whether the previous sample was moving, its flow and the followed point."""
         self._was_moving = False
         self._previous = None
+        self.follow, self._away_ns, self._last_ns, self._moving_run = None, None, None, 0
+
+
+def _near_border(point: tuple[float, float], shape: tuple[int, ...], margin: float) -> bool:
+    x, y = point
+    return min(x, y, shape[1] - 1 - x, shape[0] - 1 - y) < margin
 
 
 def _geometry(mask: np.ndarray, area: int) -> tuple[float, float, float, float]:

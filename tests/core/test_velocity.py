@@ -9,7 +9,7 @@ import pytest
 from carefulness_ros.core.errors import ConfigError
 from carefulness_ros.core.flow import OpticalFlowStage
 from carefulness_ros.core.segmentation import Segmenter
-from carefulness_ros.core.velocity import RegionConfig, VelocityStage, tangential_velocity
+from carefulness_ros.core.velocity import FOLLOW_SETTLE_SAMPLES, RegionConfig, VelocityStage, tangential_velocity
 
 NS = 1_000_000_000
 
@@ -168,3 +168,101 @@ def test_the_reversal_test_compares_only_with_the_sample_just_before() -> None:
     stage.update(0, flow, 1 / 15)
     assert stage.update(NS, -flow, 1 / 15).moving_fraction > 0.0  # a second later: not a toggle, a new motion
     assert stage.update(NS + NS // 15, flow, 1 / 15).moving_fraction == 0.0  # the next sample: straight back
+
+
+def _blobs(*boxes: tuple[int, int, int, int, float]) -> np.ndarray:
+    """A flow field with a rightward-moving rectangle per (x, y, w, h, speed px/s)."""
+    flow = np.zeros((240, 320, 2), np.float32)
+    for x, y, w, h, speed in boxes:
+        flow[y:y + h, x:x + w] = (speed, 0.0)
+    return flow
+
+
+HAND = (40, 150, 40, 30, 120.0)  # a fast blob low on the left: the hand moving
+WALKER = (250, 20, 20, 60, 40.0)  # a slower blob high on the right: someone walking by far away
+DT = 1 / 15
+
+
+def _following(config: RegionConfig, *boxes: tuple[int, int, int, int, float]) -> VelocityStage:
+    """A stage that has seen the boxes move for FOLLOW_SETTLE_SAMPLES samples (stamps 0, 1/15 s, ...)."""
+    stage = VelocityStage(config)
+    for i in range(FOLLOW_SETTLE_SAMPLES):
+        assert stage.follow is None
+        stage.update(i * NS // 15, _blobs(*boxes), DT)  # nothing followed yet: every blob counts
+    return stage
+
+
+def test_follow_radius_ignores_motion_away_from_the_hand_at_rest_and_while_it_moves() -> None:
+    stage = _following(RegionConfig(follow_radius=30.0), HAND)
+    assert stage.follow == pytest.approx((59.5, 164.5))  # the hand's centre
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    rest = stage.update(t, _blobs(WALKER), DT)  # the hand stops, the walker goes on
+    assert rest.speed == pytest.approx(DT) and rest.moving_fraction == 0.0
+    both = stage.update(t + NS // 15, _blobs(HAND, WALKER), DT)  # the hand moves again, the walker too
+    assert both.speed == pytest.approx(120.0, rel=1e-3)
+    assert both.moving_fraction == pytest.approx(40 * 30 / (240 * 320))  # the walker's blob is not in the region
+    assert stage.mask is not None and stage.mask[20:80, 250:270].sum() == 0
+    # without the rule the walker holds V(t) above tau at rest
+    plain = VelocityStage(RegionConfig())
+    plain.update(0, _blobs(HAND), DT)
+    assert plain.update(NS // 15, _blobs(WALKER), DT).speed == pytest.approx(40.0, rel=1e-3)
+
+
+def test_follow_radius_keeps_the_blobs_within_the_radius_and_moves_the_point_after_settling() -> None:
+    stage = _following(RegionConfig(follow_radius=30.0), HAND)
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    beside = (100, 150, 20, 30, 50.0)  # starts 40.5 px right of the followed point (59.5, 164.5)
+    far = (150, 150, 20, 30, 50.0)
+    assert stage.update(t, _blobs(beside, far), DT).moving_fraction == 0.0
+    close = (85, 140, 20, 30, 50.0)  # starts 25.5 px right of it
+    for i in range(FOLLOW_SETTLE_SAMPLES):
+        sample = stage.update(t + (i + 1) * NS // 15, _blobs(close, far), DT)
+        assert sample.moving_fraction == pytest.approx(20 * 30 / (240 * 320))
+        # the point stays until the kept region has moved FOLLOW_SETTLE_SAMPLES samples in a row
+        assert stage.follow == pytest.approx((94.5, 154.5) if i == FOLLOW_SETTLE_SAMPLES - 1 else (59.5, 164.5))
+
+
+def test_a_flicker_shorter_than_the_settling_does_not_move_the_point() -> None:
+    stage = _following(RegionConfig(follow_radius=30.0), HAND)
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    flicker = (70, 180, 20, 20, 30.0)  # near the hand, after a rest: two samples, then rest again
+    stage.update(t, _blobs(), DT)
+    for i in range(FOLLOW_SETTLE_SAMPLES - 1):
+        assert stage.update(t + (i + 1) * NS // 15, _blobs(flicker), DT).moving_fraction > 0  # kept: it is near
+    stage.update(t + FOLLOW_SETTLE_SAMPLES * NS // 15, _blobs(), DT)
+    assert stage.follow == pytest.approx((59.5, 164.5))
+
+
+def test_follow_radius_gives_up_a_point_after_follow_timeout_s_of_motion_only_elsewhere() -> None:
+    stage = _following(RegionConfig(follow_radius=30.0, follow_timeout_s=1.0), HAND)
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    kept = [stage.update(t + i * NS // 15, _blobs(WALKER), DT).moving_fraction > 0 for i in range(20)]
+    # the walker alone: ignored for 1 s after its first sample, then kept (and followed once it has settled)
+    assert kept == [False] * 15 + [True] * 5
+    assert stage.follow is not None and stage.follow[0] > 250
+
+
+def test_follow_radius_forgets_the_point_after_a_gap_and_on_reset() -> None:
+    config = RegionConfig(follow_radius=30.0, follow_timeout_s=1.0)
+    stage = _following(config, HAND)
+    gap = 3 * NS  # over follow_timeout_s without a frame: the person may be anywhere
+    assert stage.update(gap, _blobs(WALKER), DT).moving_fraction > 0 and stage.follow is None
+    stage = _following(config, HAND)
+    stage.reset()
+    assert stage.follow is None
+    assert stage.update(0, _blobs(WALKER), DT).moving_fraction > 0
+
+
+def test_follow_radius_off_keeps_every_blob() -> None:
+    sample = VelocityStage(RegionConfig()).update(0, _blobs(HAND, WALKER), DT)
+    assert sample.moving_fraction == pytest.approx((40 * 30 + 20 * 60) / (240 * 320))
+    assert VelocityStage(RegionConfig()).follow is None
+
+
+def test_a_hand_leaving_the_picture_is_not_followed() -> None:
+    """A point within follow_radius of the border is given up: the hand may come back anywhere."""
+    edge = (0, 100, 25, 30, 120.0)  # the fast part 12 px from the left border
+    stage = _following(RegionConfig(follow_radius=30.0), edge)
+    assert stage.follow is None
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    assert stage.update(t, _blobs(WALKER), DT).moving_fraction > 0  # nothing followed: every blob counts

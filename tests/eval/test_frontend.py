@@ -48,6 +48,17 @@ def test_without_a_truth_file_only_the_annotation_figures_are_given(short_bag: P
     assert data["front_end_name"] == "paper"
 
 
+def test_the_table_names_the_params_file_it_scored(short_bag: Path, tmp_path: Path) -> None:
+    params = tmp_path / "follow.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    region.follow_radius: 30.0\n")
+    out = tmp_path / "fe.json"
+    result = cli("frontend", str(short_bag), "--json", str(out), "--workers", "1", "--params", str(params))
+    assert result.returncode == 0, result.stderr
+    assert "front end (default + follow.yaml)" in result.stdout
+    data = json.loads(out.read_text())
+    assert data["front_end_name"] == "default" and data["params_file"] == str(params)
+
+
 def test_a_bag_without_annotations_is_one_clear_line(tmp_path: Path) -> None:
     from tests.io.foreign_bags import camera_stream, moving_pattern, write_rosbags
 
