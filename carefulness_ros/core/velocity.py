@@ -115,6 +115,7 @@ class VelocityStage:
         self._away_ns: int | None = None  # follow_radius: stamp of the first sample with blobs only away from it
         self._last_ns: int | None = None
         self._moving_run = 0
+        self._blobs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # moving_region's labels, stats, kept
 
     def moving_region(self, flow: np.ndarray, threshold: float | None = None,
                       previous: np.ndarray | None = None) -> np.ndarray:
@@ -139,12 +140,14 @@ class VelocityStage:
             # cos(angle) < -0.5 without a square root: dot < 0 and dot^2 > 0.25 |flow|^2 |previous|^2
             back = (dot < 0) & (dot * dot > np.float32(0.25) * squared[box] * before) & (before > limit * limit)
             mask[box] &= (~back).view(np.uint8)
+        self._blobs = None
         if c.min_component_area > 1 and mask.any():
             _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
             keep = stats[:, cv2.CC_STAT_AREA] >= c.min_component_area
             keep[0] = False  # the background
             if not keep[1:].all():
                 mask = keep.view(np.uint8)[labels]  # one lookup per pixel instead of a set test
+            self._blobs = labels, stats, keep  # follow_radius reads the kept blobs from here
         return mask
 
     def update(self, stamp_ns: int, flow: np.ndarray, dt_s: float) -> VelocitySample:
@@ -203,14 +206,19 @@ class VelocityStage:
             self.follow, self._away_ns, self._moving_run = None, None, 0  # after a gap the person may be anywhere
         if self.follow is None or not mask.any():
             return mask
-        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        x, y, w, h = (stats[1:, i].astype(np.float64) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
-                                                                  cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        if self._blobs is not None:  # the blobs moving_region labelled, and which of them it kept
+            labels, stats, kept = self._blobs
+        else:
+            _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            kept = np.ones(len(stats), bool)
+            kept[0] = False
+        x, y, w, h = (stats[:, i].astype(np.float64) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                                 cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
         fx, fy = self.follow
         dx = np.maximum(np.maximum(x - fx, fx - (x + w - 1)), 0.0)  # from the point to each blob's bounding box
         dy = np.maximum(np.maximum(y - fy, fy - (y + h - 1)), 0.0)
-        near = np.hypot(dx, dy) <= c.follow_radius
-        if near.all():
+        near = (np.hypot(dx, dy) <= c.follow_radius) & kept
+        if (near == kept).all():
             self._away_ns = None
             return mask
         if not near.any():
@@ -221,8 +229,7 @@ class VelocityStage:
                 return mask
             return np.zeros_like(mask)
         self._away_ns = None
-        keep = np.concatenate([[False], near])
-        return keep.view(np.uint8)[labels]
+        return near.view(np.uint8)[labels]
 
     def _fastest_point(self, mask: np.ndarray) -> tuple[float, float] | None:
         """Centroid of the region's pixels moving at least 0.95 times its speed_quantile of the magnitude (0.9
