@@ -116,6 +116,7 @@ class VelocityStage:
         self._last_ns: int | None = None
         self._moving_run = 0
         self._blobs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # moving_region's labels, stats, kept
+        self._level = 0.0  # the squared speed_quantile of the last region's magnitude (region_speed quantile)
 
     def moving_region(self, flow: np.ndarray, threshold: float | None = None,
                       previous: np.ndarray | None = None) -> np.ndarray:
@@ -197,7 +198,8 @@ class VelocityStage:
             return math.hypot(au, av)
         squared = self._squared[mask.view(bool)]  # from moving_region
         k = min(len(squared) - 1, int(c.speed_quantile * (len(squared) - 1) + 0.5))
-        return math.sqrt(float(np.partition(squared, k)[k]))
+        self._level = float(np.partition(squared, k)[k])  # _fastest_point reads it
+        return math.sqrt(self._level)
 
     def _followed(self, mask: np.ndarray, stamp_ns: int) -> np.ndarray:
         """follow_radius: the blobs of `mask` near the followed point (all of them while no point is followed)."""
@@ -237,9 +239,11 @@ class VelocityStage:
         x, y, w, h = cv2.boundingRect(mask)
         inside = mask[y:y + h, x:x + w].view(bool)
         squared = self._squared[y:y + h, x:x + w]
-        values = squared[inside]
-        k = min(len(values) - 1, int(self.config.speed_quantile * (len(values) - 1) + 0.5))
-        level = float(np.partition(values, k)[k])
+        level = self._level
+        if self.config.region_speed != "quantile":  # _region_speed did not compute it
+            values = squared[inside]
+            k = min(len(values) - 1, int(self.config.speed_quantile * (len(values) - 1) + 0.5))
+            level = float(np.partition(values, k)[k])
         ys, xs = np.nonzero((squared >= np.float32(0.9 * level)) & inside)
         return (x + float(xs.mean()), y + float(ys.mean())) if len(xs) else self.follow
 
