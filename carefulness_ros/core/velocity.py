@@ -181,9 +181,9 @@ class VelocityStage:
             if c.follow_radius > 0:
                 self._moving_run += 1
                 if self._moving_run >= FOLLOW_SETTLE_SAMPLES:
-                    self.follow = self._fastest_point(mask)
-                    if self.follow is not None and _near_border(self.follow, mask.shape, c.follow_radius):
-                        self.follow = None  # the hand is leaving the picture: it may come back anywhere
+                    point = self._fastest_point(mask)
+                    # near the border the hand is leaving the picture: it may come back anywhere
+                    self.follow = None if _near_border(point, mask.shape, c.follow_radius) else point
         else:
             fraction = 0.0
             self._moving_run = 0
@@ -196,16 +196,19 @@ class VelocityStage:
         if c.region_speed == "absolute":
             au, av = cv2.mean(np.abs(flow), mask=mask)[:2]
             return math.hypot(au, av)
-        squared = self._squared[mask.view(bool)]  # from moving_region
-        k = min(len(squared) - 1, int(c.speed_quantile * (len(squared) - 1) + 0.5))
-        self._level = float(np.partition(squared, k)[k])  # _fastest_point reads it
+        self._level = self._quantile(self._squared[mask.view(bool)])  # squared magnitudes from moving_region
         return math.sqrt(self._level)
+
+    def _quantile(self, values: np.ndarray) -> float:
+        """The speed_quantile of `values` (nearest rank), the value _fastest_point reads too."""
+        k = min(len(values) - 1, int(self.config.speed_quantile * (len(values) - 1) + 0.5))
+        return float(np.partition(values, k)[k])
 
     def _followed(self, mask: np.ndarray, stamp_ns: int) -> np.ndarray:
         """follow_radius: the blobs of `mask` near the followed point (all of them while no point is followed)."""
         c = self.config
         if self._last_ns is not None and stamp_ns - self._last_ns > c.follow_timeout_s * NS_PER_S:
-            self.follow, self._away_ns, self._moving_run = None, None, 0  # after a gap the person may be anywhere
+            self._drop_follow()  # after a gap the person may be anywhere
         if self.follow is None or not mask.any():
             return mask
         if self._blobs is not None:  # the blobs moving_region labelled, and which of them it kept
@@ -227,31 +230,33 @@ class VelocityStage:
             if self._away_ns is None:
                 self._away_ns = stamp_ns
             if stamp_ns - self._away_ns >= c.follow_timeout_s * NS_PER_S:  # a wrong point, or the person moved
-                self.follow, self._away_ns, self._moving_run = None, None, 0
+                self._drop_follow()
                 return mask
             return np.zeros_like(mask)
         self._away_ns = None
         return near.view(np.uint8)[labels]
 
-    def _fastest_point(self, mask: np.ndarray) -> tuple[float, float] | None:
+    def _fastest_point(self, mask: np.ndarray) -> tuple[float, float]:
         """Centroid of the region's pixels moving at least 0.95 times its speed_quantile of the magnitude (0.9
         of its square): the fast part, the hand while the arm moves. Computed inside the region's bounding box."""
         x, y, w, h = cv2.boundingRect(mask)
         inside = mask[y:y + h, x:x + w].view(bool)
         squared = self._squared[y:y + h, x:x + w]
-        level = self._level
-        if self.config.region_speed != "quantile":  # _region_speed did not compute it
-            values = squared[inside]
-            k = min(len(values) - 1, int(self.config.speed_quantile * (len(values) - 1) + 0.5))
-            level = float(np.partition(values, k)[k])
-        ys, xs = np.nonzero((squared >= np.float32(0.9 * level)) & inside)
-        return (x + float(xs.mean()), y + float(ys.mean())) if len(xs) else self.follow
+        # _region_speed took it already when it reads the quantile
+        level = self._level if self.config.region_speed == "quantile" else self._quantile(squared[inside])
+        ys, xs = np.nonzero((squared >= np.float32(0.9 * level)) & inside)  # never empty: the quantile's pixel is in
+        return x + float(xs.mean()), y + float(ys.mean())
 
     def reset(self) -> None:
         """Forget whether the previous sample was moving, its flow and the followed point."""
         self._was_moving = False
         self._previous = None
-        self.follow, self._away_ns, self._last_ns, self._moving_run = None, None, None, 0
+        self._drop_follow()
+        self._last_ns = None
+
+    def _drop_follow(self) -> None:
+        """follow_radius: no point is followed; every blob counts until the region has moved again."""
+        self.follow, self._away_ns, self._moving_run = None, None, 0
 
 
 def _near_border(point: tuple[float, float], shape: tuple[int, ...], margin: float) -> bool:
