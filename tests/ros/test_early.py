@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,7 +18,6 @@ from carefulness_ros.ros.classifier import ClassifierNode
 from carefulness_ros.ros.convert import to_time
 from carefulness_ros.ros.echo import LabelEcho, ReceivedLabel, known_before_end_s
 from carefulness_ros.ros.segmentation import SegmentationNode
-from tests.conftest import cli
 from tests.ros.harness import ros
 
 NS = 1_000_000_000
@@ -213,20 +212,15 @@ def test_the_demo_knows_a_movement_from_the_provisional_label_that_stayed() -> N
 
 
 @pytest.mark.slow
-def test_through_ros_gives_the_provisional_labels_of_offline_evaluation(short_bag: Path, tmp_path: Path,
-                                                                       random_model: Path) -> None:
-    offline, live = tmp_path / "offline.json", tmp_path / "live.json"
-    r1 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(offline))
-    assert r1.returncode == 0, r1.stderr
-    r2 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(live), "--through-ros",
-             "--rate", "0.5")  # half real time: a slow machine's graph still sees every frame (camera QoS keeps 1)
-    assert r2.returncode == 0, r2.stderr
-    a, b = json.loads(offline.read_text())["provisional"], json.loads(live.read_text())["provisional"]
+def test_through_ros_gives_the_provisional_labels_of_offline_evaluation(
+        offline_and_through_ros: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    results, live = offline_and_through_ros
+    a, b = results["provisional"], live["provisional"]
     assert sum(x["status"] == "provisional" for x in a) >= 10
     key = [(x["start_s"], x["elapsed_s"], x["status"], x["label"]) for x in a]
     assert [(x["start_s"], x["elapsed_s"], x["status"], x["label"]) for x in b] == key
     assert [x["p_careful"] for x in b] == pytest.approx([x["p_careful"] for x in a], abs=1e-4)
-    finals = {s["start_s"] for s in json.loads(live.read_text())["segments"]}
+    finals = {s["start_s"] for s in live["segments"]}
     last: dict[float, str] = {}
     for x in b:
         assert last.get(x["start_s"]) != "cancelled"  # nothing after a series' end

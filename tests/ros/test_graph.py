@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
@@ -22,15 +22,9 @@ from tests.ros.harness import ros
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def test_through_ros_gives_the_labels_of_offline_evaluation(short_bag: Path, tmp_path: Path,
-                                                            random_model: Path) -> None:
-    offline, live = tmp_path / "offline.json", tmp_path / "live.json"
-    r1 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(offline))
-    assert r1.returncode == 0, r1.stderr
-    r2 = cli("evaluate", str(short_bag), "--model", str(random_model), "--json", str(live), "--through-ros",
-             "--rate", "0.5")  # half real time: a slow machine's graph still sees every frame (camera QoS keeps 1)
-    assert r2.returncode == 0, r2.stderr
-    a, b = json.loads(offline.read_text()), json.loads(live.read_text())
+def test_through_ros_gives_the_labels_of_offline_evaluation(
+        offline_and_through_ros: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    a, b = offline_and_through_ros
     assert a["classifier_invocations"] >= 4  # transports and some reaches/returns passed segmentation
     key = [(s["start_s"], s["end_s"], s["label"]) for s in a["segments"]]
     assert [(s["start_s"], s["end_s"], s["label"]) for s in b["segments"]] == key
