@@ -27,28 +27,32 @@ def _inside_motion(start: float, end: float) -> bool:
     return any(s - TOLERANCE_S - LEAD_S <= start and end <= e + TOLERANCE_S for s, e in BOTTLE_MOVING)
 
 
-@pytest.mark.parametrize("region", [{"reversal_test": False}, {}], ids=["no-reversal-test", "default"])
-def test_bottle_clip_gives_segments_only_while_the_arm_moves(tmp_path: Path, region: dict[str, object]) -> None:
-    bag = tmp_path / "bottle"
+@pytest.fixture(scope="module")
+def bottle_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The bottle clip imported once for the tests that extract it under different front ends."""
+    bag = tmp_path_factory.mktemp("realworld") / "bottle"
     import_video(realworld("bottle-detection.mp4"), bag, progress=False)
+    return bag
+
+
+@pytest.mark.parametrize("region", [{"reversal_test": False}, {}], ids=["no-reversal-test", "default"])
+def test_bottle_clip_gives_segments_only_while_the_arm_moves(bottle_bag: Path, region: dict[str, object]) -> None:
     config = PipelineConfig()
     config = dataclasses.replace(config, region=dataclasses.replace(config.region, **region))
-    f = extract(bag, config, use_cache=False)
+    f = extract(bottle_bag, config, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
     assert all(_inside_motion(a, b) for a, b in spans), spans  # none in the still periods
     # exactly one segment for each arm movement
     assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans
 
 
-def test_following_the_hand_on_the_bottle_clip_finds_no_movement_at_rest_and_misses_some(tmp_path: Path) -> None:
+def test_following_the_hand_on_the_bottle_clip_finds_no_movement_at_rest_and_most_movements(bottle_bag: Path) -> None:
     """region.follow_radius (off by default) on real footage where the arm enters and leaves the picture: still
     nothing in the still periods, at most one segment per movement, but movements that start away from where
     the arm last left are lost (README "The front end")."""
-    bag = tmp_path / "bottle"
-    import_video(realworld("bottle-detection.mp4"), bag, progress=False)
     config = PipelineConfig()
     config = dataclasses.replace(config, region=dataclasses.replace(config.region, follow_radius=30.0))
-    f = extract(bag, config, use_cache=False)
+    f = extract(bottle_bag, config, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
     assert all(_inside_motion(a, b) for a, b in spans), spans
     found = [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING]
