@@ -56,6 +56,17 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def four_subjects(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Four synthetic subjects in one bag, two Shelves trials each (the annotation topic names the subject)."""
+    from carefulness_ros.core.synth.session import scenario_sessions
+    from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+
+    out = tmp_path_factory.mktemp("curve") / "four"
+    write_sessions(scenario_sessions("shelves", 4, seed=5, trials=2), out, WriteOptions(), progress=False)
+    return out
+
+
 def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run the carefulness command in a subprocess (as a user would)."""
     import sys

@@ -1,4 +1,4 @@
-"""`carefulness train` and `carefulness learning-curve`: sequences from bags with the live stage code, then training."""
+"""`carefulness train`, `learning-curve` and `ceiling`: sequences from bags with the live stage code, then training."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from carefulness_ros.io.extract import extract_many, find_bags
 
 if TYPE_CHECKING:
     from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.io.extract import BagFeatures
     from carefulness_ros.ml.store import LoadedModel
     from carefulness_ros.ml.train import MatchStats, Sample
 
@@ -70,16 +71,10 @@ def _add_data_arguments(p: argparse.ArgumentParser) -> None:
     add_params_argument(p, "override --front-end's")
 
 
-def _add_training_arguments(p: argparse.ArgumentParser) -> None:
+def _add_recipe_arguments(p: argparse.ArgumentParser) -> None:
+    """How each network is trained: the options `ceiling` shares with `train` and `learning-curve`."""
     p.add_argument("--epochs", type=int, default=200, help="maximum epochs (early stopping ends sooner)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split, initial weights and batch order")
     p.add_argument("--learning-rate", type=float, default=5e-3, help="Adam's initial learning rate (default 5e-3)")
-    p.add_argument("--init", type=Path, default=None, metavar="MODEL",
-                   help="start from this model's weights and input normalisation (fine-tuning; its architecture "
-                   "is kept and its SHA-256 recorded in the new card)")
-    p.add_argument("--refit-normalization", action="store_true",
-                   help="with --init: z-score the input with the new training data instead of the init model's "
-                   "mean and std (try it when the new camera sees people much nearer or farther)")
     p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=OTHERS_AS_NC,
                    help="also train on segments that detect an annotated reaching/returning movement (no "
                    f"transport), as not careful (default: {'on' if OTHERS_AS_NC else 'off'})")
@@ -106,6 +101,17 @@ def _add_training_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"train an ensemble of K networks, each stopped early on its own draw of validation "
                    f"subjects, and average their logits (default {MEMBERS}; with --init, the init model's; 1 is "
                    "the paper's single network)")
+
+
+def _add_training_arguments(p: argparse.ArgumentParser) -> None:
+    _add_recipe_arguments(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the split, initial weights and batch order")
+    p.add_argument("--init", type=Path, default=None, metavar="MODEL",
+                   help="start from this model's weights and input normalisation (fine-tuning; its architecture "
+                   "is kept and its SHA-256 recorded in the new card)")
+    p.add_argument("--refit-normalization", action="store_true",
+                   help="with --init: z-score the input with the new training data instead of the init model's "
+                   "mean and std (try it when the new camera sees people much nearer or farther)")
     p.add_argument("--calibration", choices=CALIBRATIONS, default=None,
                    help="where the temperature that calibrates p_careful is fitted: none; validation (the "
                    "validation transports); crossfit (out-of-fold predictions of --calibration-folds extra "
@@ -147,6 +153,22 @@ def add_parser(sub: Any) -> None:
     _add_training_arguments(p)
     p.set_defaults(func=run_curve)
 
+    p = sub.add_parser(
+        "ceiling", help="the network on the pipeline's V(t) beside the same network on the ideal V(t)",
+        description="For each seed's subject split, train the same recipe twice, on the pipeline's V(t) segments "
+        "and on the ideal front end's (the hand's true image speed from NAME.truth.csv, written by carefulness "
+        "synth/dataset, cut at the same tau), and fit a logistic regression on each transport's duration, path "
+        "length and speed-peak time to both on the same training subjects. Prints the held-out accuracies and the "
+        "pooled calibration; tells whether the front end or the image speed itself limits the classifier.")
+    _add_data_arguments(p)
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3], metavar="SEED",
+                   help="one subject split (and training seed) each (default 0 1 2 3)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the figures as JSON")
+    _add_recipe_arguments(p)
+    # what a model file needs and a ceiling does not: no temperature (the pooled ECE is reported instead)
+    p.set_defaults(func=run_ceiling, seed=0, init=None, refit_normalization=False, calibration="none",
+                   no_calibration=False, calibration_folds=CALIBRATION_FOLDS)
+
 
 def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
     """--front-end, then the --params file, then --flow-method."""
@@ -158,9 +180,16 @@ def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
 
 def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
     """Extract the bags (cached) and collect their labelled sequences; UserError on unreadable bags."""
+    bags, features = _features(args, command)
+    samples, stats = _collect(args, features)
+    return bags, samples, stats
+
+
+def _features(args: argparse.Namespace, command: str,
+              bags: list[Path] | None = None) -> tuple[list[Path], list[BagFeatures]]:
+    """Check the training options, then extract the bags (found from args.inputs unless given; cached)."""
     from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.ml.train import collect_samples
 
     if args.epochs < 1:
         raise UserError("--epochs must be at least 1")
@@ -178,7 +207,7 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
         raise UserError("--calibration-folds must be at least 2")
     if args.members is not None and not 1 <= args.members <= MAX_MEMBERS:
         raise UserError(f"--members must be between 1 and {MAX_MEMBERS}")
-    bags = find_bags(args.inputs)
+    bags = find_bags(args.inputs) if bags is None else bags
     if args.annotations and len(args.annotations) != len(bags):
         raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
     report_unlabelled(command, args.annotations, bags)
@@ -195,15 +224,23 @@ def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[S
             print(f"carefulness {command}: partly read: {f.report.summary()}", file=sys.stderr)
         elif f.report.notes:  # how the bag was read (stamps chosen, empty topics), once per bag
             print(f"carefulness {command}: {f.path}: {'; '.join(f.report.notes)}", file=sys.stderr)
+    return bags, features
+
+
+def _collect(args: argparse.Namespace, features: list[BagFeatures]) -> tuple[list[Sample], MatchStats]:
+    """The bags' labelled sequences (reaching and returning as NC with --others-as-nc); UserError without any."""
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.ml.train import collect_samples
+
     samples, stats = collect_samples(features, others_as_nc=args.others_as_nc)
     others = (f"{stats.other_used} of the {stats.other_segments} other segments used as NC examples"
               if args.others_as_nc else f"{stats.other_segments} other segments not used")
-    print(f"{len(bags)} bags: {stats.transports} annotated transports, {stats.matched} matched to a segment, "
+    print(f"{len(features)} bags: {stats.transports} annotated transports, {stats.matched} matched to a segment, "
           f"{stats.unmatched} unmatched; {others}")
     if not any(s.is_transport for s in samples):
         raise UserError("no annotated transport matched a segment; check the annotations (or the bag's "
                         "ground-truth topic) and that the camera sees the movements")
-    return bags, samples, stats
+    return samples, stats
 
 
 def _init_model(args: argparse.Namespace) -> LoadedModel | None:
@@ -377,4 +414,55 @@ def run_curve(args: argparse.Namespace) -> int:
         print(f"{row['subjects']:>8}  {row['start']:<8}  {row['mean_accuracy']!s:>13}  {row['min_accuracy']!s:>6}  "
               f"{row['max_accuracy']!s:>6}")
     print(f"wrote {args.out}")
+    return 0
+
+
+def run_ceiling(args: argparse.Namespace) -> int:
+    import torch
+
+    from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.eval.ceiling import ceiling, format_summary, summarize
+    from carefulness_ros.eval.frontend import ideal_features
+    from carefulness_ros.io.errors import BagError
+    from carefulness_ros.io.params_file import config_to_dict
+    from carefulness_ros.io.truth import truth_path
+
+    torch.set_num_threads(1)
+    config = _pipeline_config(args)  # a bad --params file fails here, before any work
+    train_config, model_config = _configs(args, "subject", None, "none")
+    try:
+        bags = find_bags(args.inputs)
+    except BagError as err:
+        raise UserError(str(err)) from err
+    missing = [b for b in bags if not truth_path(b).is_file()]  # before any optical flow is computed
+    if missing:
+        raise UserError(f"{len(missing)} of {len(bags)} bags have no NAME.truth.csv beside them (first: "
+                        f"{missing[0]}); the ideal front end needs the hand's true image track, which only "
+                        "synthetic bags (carefulness synth / dataset) carry")
+    _, features = _features(args, "ceiling", bags)
+    ideal = [ideal_features(f, config) for f in features]
+    if any(i is None for i in ideal):
+        raise UserError("a truth file vanished while the bags were read; run again")
+    samples, _ = _collect(args, features)
+    subjects = sorted({s.subject for s in samples})
+    if len(subjects) < 3:
+        raise UserError(f"ceiling holds out whole subjects and needs at least 3 (the data has {len(subjects)}: "
+                        f"{' '.join(subjects)}); give it more people's sessions")
+    ideal_samples, _ = _collect(args, [i for i in ideal if i is not None])
+    try:
+        splits = ceiling({"pipeline": samples, "ideal": ideal_samples}, args.seeds, train_config, model_config,
+                         config.segmentation.sample_period_s)
+    except ValueError as err:  # too few subjects for a split, one class only
+        raise UserError(str(err)) from err
+    summary = summarize(splits)
+    summary.update(command="carefulness ceiling " + " ".join(sys.argv[2:]), front_end=config_to_dict(config),
+                   recipe={"train": asdict(train_config), "model": model_config.to_dict()})
+    for split in summary["splits"]:
+        print(f"seed {split['seed']}: test subjects {' '.join(split['test_subjects'])}, validation "
+              f"{' '.join(split['validation_subjects'])}")
+    print(format_summary(summary))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"wrote {args.json}")
     return 0

@@ -151,11 +151,16 @@ def separability(features: np.ndarray, careful: np.ndarray, groups: Sequence[str
         train = ~test
         if not test.any() or y[train].min() == y[train].max():
             continue
-        mu, sd = x[train].mean(axis=0), x[train].std(axis=0) + 1e-9
-        w = _fit_logistic((x[train] - mu) / sd, y[train])
-        z = w[0] + ((x[test] - mu) / sd) @ w[1:]
-        correct += int(((z > 0) == (y[test] > 0.5)).sum())
+        correct += int((logistic_predict(x[train], y[train], x[test]) == (y[test] > 0.5)).sum())
     return correct / len(y)
+
+
+def logistic_predict(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray) -> np.ndarray:
+    """Careful (True) or not for `test_x`, by a logistic regression fitted on z-scored `train_x` (both classes)."""
+    train_x, test_x = np.asarray(train_x, float), np.asarray(test_x, float)
+    mu, sd = train_x.mean(axis=0), train_x.std(axis=0) + 1e-9
+    w = _fit_logistic((train_x - mu) / sd, np.asarray(train_y, float))
+    return np.asarray(w[0] + ((test_x - mu) / sd) @ w[1:] > 0)
 
 
 def median_duration_ratio(matches: Sequence[TransportMatch]) -> float | None:

@@ -26,6 +26,7 @@ from carefulness_ros.core.frontend_score import (
     speed_agreement,
 )
 from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.segmentation import Segment
 from carefulness_ros.core.synth.scene import WIDTH
 from carefulness_ros.core.synth.truth import segments_of
 from carefulness_ros.io.errors import IoError
@@ -67,6 +68,15 @@ def _ideal(features: BagFeatures, config: PipelineConfig) -> tuple[np.ndarray, n
         inside = (stamps >= s0) & (stamps < s1)
         spans.append(Span(s0, s1, speeds[inside].astype(np.float32), seg.sample_period_s))
     return stamps, speeds, spans
+
+
+def ideal_features(features: BagFeatures, config: PipelineConfig) -> BagFeatures | None:
+    """The bag's features with the ideal front end's segments in place of the pipeline's (None without truth)."""
+    ideal = _ideal(features, config)
+    if ideal is None:
+        return None
+    segments = [Segment(s.start_ns, s.end_ns, s.speeds, s.sample_period_s, i) for i, s in enumerate(ideal[2])]
+    return dataclasses.replace(features, segments=segments)
 
 
 def _scale(config: PipelineConfig) -> float:

@@ -10,17 +10,6 @@ import pytest
 from tests.conftest import cli
 
 
-@pytest.fixture(scope="module")
-def four_subjects(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Four synthetic subjects in one bag, two Shelves trials each (the annotation topic names the subject)."""
-    from carefulness_ros.core.synth.session import scenario_sessions
-    from carefulness_ros.io.synthetic import WriteOptions, write_sessions
-
-    out = tmp_path_factory.mktemp("curve") / "four"
-    write_sessions(scenario_sessions("shelves", 4, seed=5, trials=2), out, WriteOptions(), progress=False)
-    return out
-
-
 def test_learning_curve_trains_on_growing_subject_sets_and_tests_on_the_held_out_one(
         four_subjects: Path, tmp_path: Path, random_model: Path) -> None:
     out = tmp_path / "curve.json"
