@@ -147,7 +147,7 @@ class VelocityStage:
             keep = stats[:, cv2.CC_STAT_AREA] >= c.min_component_area
             keep[0] = False  # the background
             if not keep[1:].all():
-                mask = keep.view(np.uint8)[labels]  # one lookup per pixel instead of a set test
+                mask = keep.view(np.uint8)[np.asarray(labels)]  # one lookup per pixel instead of a set test
             self._blobs = labels, stats, keep  # follow_radius reads the kept blobs from here
         return mask
 
