@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.pipeline import PipelineConfig, front_end
 from carefulness_ros.core.segmentation import SegmentationConfig
 from carefulness_ros.io.extract import extract
 from carefulness_ros.io.video import import_video
@@ -57,6 +57,16 @@ def test_following_the_hand_on_the_bottle_clip_finds_no_movement_at_rest_and_mos
     assert all(_inside_motion(a, b) for a, b in spans), spans
     found = [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING]
     assert max(found) == 1 and sum(found) >= 6, spans  # 6 of 7 when this was written (the first is lost)
+
+
+def test_the_follow_front_end_gives_one_segment_per_arm_movement_on_the_bottle_clip(bottle_bag: Path) -> None:
+    """The named `follow` front end: follow_radius plus the fallback to every blob's movements that the followed
+    V(t) did not see, which gives back the movement that follow_radius alone loses."""
+    f = extract(bottle_bag, front_end("follow"), use_cache=False)
+    spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
+    assert all(_inside_motion(a, b) for a, b in spans), spans
+    assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans
+    assert f.counters["segmentation_fallback_segments"] >= 1
 
 
 def test_bottle_clip_evaluates_without_error(tmp_path: Path, random_model: Path) -> None:

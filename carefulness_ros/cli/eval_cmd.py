@@ -15,6 +15,8 @@ from carefulness_ros.cli.front_end_args import add_params_argument
 
 
 def add_parsers(sub: Any) -> None:
+    from carefulness_ros.core.pipeline import FRONT_ENDS
+
     p = sub.add_parser(
         "evaluate", help="labels and the paper's metrics on bags (offline, or through the live graph)",
         description="By default runs the stage code directly on the bags' frames (no DDS, deterministic, "
@@ -30,7 +32,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
     p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
-    p.add_argument("--front-end", choices=("default", "paper"), default=None,
+    p.add_argument("--front-end", choices=FRONT_ENDS, default=None,
                    help="named front-end configuration to start from (default: the whole configuration the model "
                    "was trained on, from its card); --params overrides it; offline only, --through-ros runs the "
                    "nodes with their own parameters")

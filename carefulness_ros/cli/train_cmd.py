@@ -55,6 +55,8 @@ CALIBRATION_FOLDS = 5
 
 
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
+    from carefulness_ros.core.pipeline import FRONT_ENDS
+
     p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")
     p.add_argument("--annotations", nargs="+", type=Path, metavar="CSV", default=None,
                    help="one start_s,end_s,movement,label CSV per bag (default: the bag's annotation topic)")
@@ -64,10 +66,11 @@ def _add_data_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
                    help="optical flow the model is trained on (default: the --params file's, else farneback); run "
                    "and evaluate it with the same method")
-    p.add_argument("--front-end", choices=("default", "paper"), default="default",
+    p.add_argument("--front-end", choices=FRONT_ENDS, default="default",
                    help="named front-end configuration the V(t) features come from, before --params (default: "
-                   "%(default)s; paper: the paper's fixed thresholds and signed mean); the whole configuration is "
-                   "recorded in the model card")
+                   "%(default)s; paper: the paper's fixed thresholds and signed mean; follow: the default following "
+                   "the hand, for rooms where others move behind the person); the whole configuration is recorded "
+                   "in the model card")
     add_params_argument(p, "override --front-end's")
 
 

@@ -172,6 +172,11 @@ class EarlyLabeller:
         return [EarlyLabel(start, stamp_ns, None, 0.5)]
 
 
+def readable_speed(raw: float) -> float:
+    """A velocity sample's speed as the segmentation stage reads it: NaN, infinite or negative is rest."""
+    return raw if math.isfinite(raw) and raw >= 0 else 0.0
+
+
 @dataclass(frozen=True)
 class FinalSegment:
     """A finished segment in the order of the early events (what the classifier's final path receives)."""
@@ -180,14 +185,16 @@ class FinalSegment:
 
 
 def early_events(stamps: np.ndarray, speeds: np.ndarray, segmentation: SegmentationConfig | None = None,
-                 early: EarlyConfig | None = None) -> list[EarlyEvent | FinalSegment]:
-    """What the segmentation node publishes for this V(t) series, in order: finals, prefixes, cancellations."""
+                 early: EarlyConfig | None = None,
+                 speeds_all: np.ndarray | None = None) -> list[EarlyEvent | FinalSegment]:
+    """What the segmentation node publishes for this V(t) series (and every blob's, for follow_fallback), in
+    order: finals, prefixes, cancellations."""
     segmenter = Segmenter(segmentation)
     stage = EarlyRecognition(early)
     out: list[EarlyEvent | FinalSegment] = []
-    for stamp, raw in zip(stamps.tolist(), speeds.tolist(), strict=True):
-        speed = raw if math.isfinite(raw) and raw >= 0 else 0.0  # as the segmentation node reads it
-        segment = segmenter.update(int(stamp), speed)
+    every = speeds if speeds_all is None or not len(speeds_all) else speeds_all
+    for stamp, raw, raw_all in zip(stamps.tolist(), speeds.tolist(), every.tolist(), strict=True):
+        segment = segmenter.update(int(stamp), readable_speed(raw), readable_speed(raw_all))
         if segment is not None:
             out.append(FinalSegment(segment))
         out += stage.update(int(stamp), segmenter.open_segment, segment)

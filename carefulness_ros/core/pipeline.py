@@ -50,7 +50,7 @@ class FeaturePipeline:
         sample = self.sample(stamp_ns, image)
         if sample is None:
             return None
-        return FrameResult(sample, self.segmenter.update(sample.stamp_ns, sample.speed))
+        return FrameResult(sample, self.segmenter.update(sample.stamp_ns, sample.speed, sample.speed_all))
 
     def reset(self) -> None:
         self.flow.reset()
@@ -60,14 +60,20 @@ class FeaturePipeline:
 
 # Named front ends. "default" is the dataclass defaults; "paper" is the paper's rule as this project shipped it
 # before the change gate: fixed magnitude thresholds (20 px/s, 12 px/s while moving), the signed mean of u, v
-# over the region, tau on V (a movement starts at the crossing), no brightness compensation and no change gate.
-FRONT_ENDS = ("default", "paper")
+# over the region, tau on V (a movement starts at the crossing), no brightness compensation and no change gate;
+# "follow" is the default following the hand (region.follow_radius 30, chosen on vtune) with the fallback to
+# every blob's movements that the followed V(t) did not see (segmentation.follow_fallback), for rooms where other
+# people move behind the person watched.
+FRONT_ENDS = ("default", "paper", "follow")
 
 
 def front_end(name: str, flow_method: str = "farneback") -> PipelineConfig:
     """The named front-end configuration (see FRONT_ENDS)."""
     if name == "default":
         return PipelineConfig(flow=FlowConfig(method=flow_method))
+    if name == "follow":
+        return PipelineConfig(flow=FlowConfig(method=flow_method), region=RegionConfig(follow_radius=30.0),
+                              segmentation=SegmentationConfig(follow_fallback=True))
     if name == "paper":
         return PipelineConfig(
             flow=FlowConfig(method=flow_method, brightness_compensation=False, change_gate=0.0),

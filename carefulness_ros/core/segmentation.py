@@ -8,6 +8,7 @@ level is the valley's floor, and the arm's next movement is the rise out of it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from carefulness_ros.core.config import field, validate
 from carefulness_ros.core.flow import NS_PER_S
 
 STAMP_TOLERANCE_S = 1e-3  # 15 samples of a 15 Hz camera are "1 s" even when stamps round down
+FOLLOWED_SPANS = 16  # follow_fallback checks a movement against this many of the latest followed ones
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,11 @@ class SegmentationConfig:
         7, "Samples V must stay low to make a valley; shorter dips are the jitter of one movement", 1, 60)
     valley_rise: float = field(
         1.25, "How far V must rise above the valley's level (the highest V of its samples) to cut there", 1.0, 100.0)
+    follow_fallback: bool = field(
+        False, "With region.follow_radius: also keep a movement of V(t) over every moving blob (the velocity "
+        "sample's speed_all) that no movement of the followed V(t) overlapped, so a movement that begins away "
+        "from the followed point is not lost; it is published when it ends, without provisional labels. Without "
+        "follow_radius the two series are the same and nothing changes (README 'The front end')")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -97,6 +104,7 @@ class SegmentationCounters:
     gap_aborted: int = 0
     too_long: int = 0
     valley_cuts: int = 0  # movements ended at a valley above tau (valley_depth)
+    fallback_segments: int = 0  # follow_fallback: movements of every blob's V(t) that no followed one overlapped
     backwards_resets: int = 0
     duplicate_stamps: int = 0
 
@@ -144,9 +152,51 @@ class Segmenter:
         self._sequence = 0
         # the rest samples since the last segment, reset or gap: the lead-in of the next movement
         self._rest: deque[tuple[int, float]] = deque(maxlen=max(1, self.config.onset_lead_samples))
+        # follow_fallback: the same rule on every blob's V(t), the followed movements' spans it is checked against,
+        # its movement that waits for the open followed one to end, and what is ready to be returned
+        self._fallback = (Segmenter(dataclasses.replace(self.config, follow_fallback=False))
+                          if self.config.follow_fallback else None)
+        self._followed_spans: deque[tuple[int, int]] = deque(maxlen=FOLLOWED_SPANS)
+        self._pending: list[Segment] = []
+        # two movements ending on one sample (the overlap test makes it all but impossible): the second
+        # comes out with the next sample
+        self._ready: deque[Segment] = deque()
 
-    def update(self, stamp_ns: int, speed: float) -> Segment | None:
-        """Feed one sample; returns a segment when this sample ends a long-enough movement."""
+    def update(self, stamp_ns: int, speed: float, speed_all: float | None = None) -> Segment | None:
+        """Feed one sample (speed_all: V over every blob, read with follow_fallback; None: the same as speed);
+        returns a segment when this sample ends a long-enough movement."""
+        segment = self._update(stamp_ns, speed)
+        if self._fallback is None:
+            return segment
+        self._check_fallback(segment, self._fallback.update(stamp_ns, speed if speed_all is None else speed_all))
+        if segment is not None:
+            self._ready.appendleft(segment)
+        return self._ready.popleft() if self._ready else None
+
+    def _check_fallback(self, followed: Segment | None, candidate: Segment | None) -> None:
+        """follow_fallback: keep every-blob movements that no followed movement overlaps (waiting while one is
+        open that may still become a movement)."""
+        if followed is not None:
+            self._followed_spans.append((followed.start_ns, followed.end_ns))
+        if candidate is not None:
+            self._pending.append(candidate)
+        waiting = []
+        for pending in self._pending:
+            if any(s < pending.end_ns and pending.start_ns < e for s, e in self._followed_spans):
+                continue  # the followed V(t) has this movement
+            if self._open is not None and self._open.start_ns < pending.end_ns:
+                waiting.append(pending)  # the open followed movement overlaps it and may still become one
+            else:
+                self._release(pending)
+        self._pending = waiting
+
+    def _release(self, segment: Segment) -> None:
+        self._sequence += 1
+        self.counters.segments += 1
+        self.counters.fallback_segments += 1
+        self._ready.append(dataclasses.replace(segment, sequence=self._sequence))
+
+    def _update(self, stamp_ns: int, speed: float) -> Segment | None:
         c = self.config
         self.counters.samples += 1
         last, self._last_ns = self._last_ns, stamp_ns
@@ -262,3 +312,8 @@ class Segmenter:
         """Forget any open movement (e.g. after the upstream was restarted)."""
         self._drop_open()
         self._last_ns = None
+        if self._fallback is not None:
+            self._fallback.reset()
+            self._followed_spans.clear()
+            self._pending = []
+            self._ready.clear()

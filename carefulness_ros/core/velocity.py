@@ -80,6 +80,9 @@ class VelocitySample:
     centroid_y: float = 0.0
     extent_x: float = 0.0  # the width of the region's bounding box
     extent_y: float = 0.0
+    # V of every kept blob, where follow_radius left some out (what segmentation.follow_fallback reads); None:
+    # the same as speed
+    speed_all: float | None = None
 
     @property
     def geometry(self) -> tuple[float, float, float, float, float]:
@@ -165,6 +168,7 @@ class VelocityStage:
         if c.reversal_test:
             self._previous, self._previous_ns = flow.copy(), stamp_ns  # the next sample compares with this one
         mask = self.moving_region(flow, c.release_threshold if self._was_moving else c.magnitude_threshold, previous)
+        every_blob = mask
         if c.follow_radius > 0:
             mask = self._followed(mask, stamp_ns)
         self._last_ns = stamp_ns
@@ -187,17 +191,33 @@ class VelocityStage:
         else:
             fraction = 0.0
             self._moving_run = 0
-        return VelocitySample(stamp_ns, u, v, tangential_velocity(s, 0.0, dt_s), dt_s, fraction, *geometry)
+        speed_all = None
+        if mask is not every_blob:  # follow_radius left blobs out (or all of them): their V too
+            speed_all = tangential_velocity(self._speed_of_all(flow, every_blob), 0.0, dt_s)
+        return VelocitySample(stamp_ns, u, v, tangential_velocity(s, 0.0, dt_s), dt_s, fraction, *geometry,
+                              speed_all=speed_all)
 
-    def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float) -> float:
+    def _speed_of_all(self, flow: np.ndarray, mask: np.ndarray) -> float:
+        """The region speed of every kept blob (0 below min_area_fraction), leaving the followed region's state."""
+        area = int(cv2.countNonZero(mask))
+        if area == 0 or area / mask.size < self.config.min_area_fraction:
+            return 0.0
+        u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2]) if self.config.region_speed == "signed" else (0, 0)
+        return self._region_speed(flow, mask, u, v, keep_level=False)
+
+    def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float, keep_level: bool = True) -> float:
+        """The region's speed by region_speed (u, v: its signed mean); keep_level keeps the quantile for
+        _fastest_point."""
         c = self.config
         if c.region_speed == "signed":
             return math.hypot(u, v)
         if c.region_speed == "absolute":
             au, av = cv2.mean(np.abs(flow), mask=mask)[:2]
             return math.hypot(au, av)
-        self._level = self._quantile(self._squared[mask.view(bool)])  # squared magnitudes from moving_region
-        return math.sqrt(self._level)
+        level = self._quantile(self._squared[mask.view(bool)])  # squared magnitudes from moving_region
+        if keep_level:
+            self._level = level
+        return math.sqrt(level)
 
     def _quantile(self, values: np.ndarray) -> float:
         """The speed_quantile of `values` (nearest rank), the value _fastest_point reads too."""

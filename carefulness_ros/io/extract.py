@@ -64,6 +64,9 @@ class BagFeatures:
     sample_ms: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     # per velocity sample: the moving region's VelocitySample.geometry (area fraction, centroid, extent)
     geometry: np.ndarray = field(default_factory=lambda: np.zeros((0, 5), np.float32))
+    # per velocity sample: V(t) over every moving blob where region.follow_radius kept only some (speed_all;
+    # what segmentation.follow_fallback reads); empty when it is the same as speeds
+    speeds_all: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     @property
     def duration_s(self) -> float:
@@ -188,9 +191,11 @@ def segment_series(features: BagFeatures, config: SegmentationConfig) -> BagFeat
     segments: list[Segment] = []
     processing: list[float] = []
     ms = features.sample_ms
-    for i, (stamp, speed) in enumerate(zip(features.stamps.tolist(), features.speeds.tolist(), strict=True)):
+    every = features.speeds_all if len(features.speeds_all) else features.speeds
+    for i, (stamp, speed, speed_all) in enumerate(zip(features.stamps.tolist(), features.speeds.tolist(),
+                                                      every.tolist(), strict=True)):
         t0 = time.perf_counter()
-        segment = segmenter.update(stamp, speed)
+        segment = segmenter.update(stamp, speed, speed_all)
         if segment is not None:
             segments.append(segment)
             frame_ms = float(ms[i]) if i < len(ms) else 0.0  # features built without timings have none
@@ -213,6 +218,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
         speeds: list[float] = []
         sample_ms: list[float] = []
         geometry: list[tuple[float, ...]] = []
+        speeds_all: list[float] = []
         origin: int | None = None
         frames = bad = converted = 0
         for frame in iter_frames(reader, name, report):
@@ -238,6 +244,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
             stamps.append(sample.stamp_ns)
             speeds.append(sample.speed)
             geometry.append(sample.geometry)
+            speeds_all.append(sample.speed if sample.speed_all is None else sample.speed_all)
             sample_ms.append((time.perf_counter() - t0) * 1e3)
     finally:
         reader.close()
@@ -252,7 +259,8 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
     counters = {f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()}
     return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), [], [], gt,
                        report, frames, bad, counters, np.asarray(sample_ms, np.float32),
-                       np.asarray(geometry, np.float32).reshape(-1, 5))
+                       np.asarray(geometry, np.float32).reshape(-1, 5),
+                       np.asarray(speeds_all if config.region.follow_radius > 0 else [], np.float32))
 
 
 def _save(f: BagFeatures, target: Path) -> None:
@@ -261,7 +269,7 @@ def _save(f: BagFeatures, target: Path) -> None:
             "annotations": [dataclasses.asdict(a) for a in f.annotations]}
     tmp = target.with_suffix(".tmp.npz")
     np.savez(tmp, origin=np.int64(f.origin_ns), stamps=f.stamps, speeds=f.speeds, sample_ms=f.sample_ms,
-             geometry=f.geometry, meta=np.array(json.dumps(meta)))
+             geometry=f.geometry, speeds_all=f.speeds_all, meta=np.array(json.dumps(meta)))
     tmp.replace(target)
 
 
@@ -272,7 +280,8 @@ def _load(source: Path, path: Path) -> BagFeatures:
         report = ReadReport(**{**meta["report"], "path": path})
         return BagFeatures(path, int(z["origin"]), z["stamps"].copy(), z["speeds"].copy(), [], [],
                            [Annotation(**a) for a in meta["annotations"]], report, meta["frames"],
-                           meta["bad_frames"], meta["counters"], z["sample_ms"].copy(), z["geometry"].copy())
+                           meta["bad_frames"], meta["counters"], z["sample_ms"].copy(), z["geometry"].copy(),
+                           z["speeds_all"].copy())
 
 
 def find_bags(inputs: list[Path]) -> list[Path]:

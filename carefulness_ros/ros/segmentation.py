@@ -9,14 +9,20 @@ aborted, so no provisional series is left without an end.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any
 
 from carefulness_msgs.msg import MotionSegment, TangentialVelocity
 from rclpy.node import Node
 
-from carefulness_ros.core.early import ANY_SERIES, Cancellation, EarlyConfig, EarlyEvent, EarlyRecognition
+from carefulness_ros.core.early import (
+    ANY_SERIES,
+    Cancellation,
+    EarlyConfig,
+    EarlyEvent,
+    EarlyRecognition,
+    readable_speed,
+)
 from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter
 from carefulness_ros.io.images import stamp_ns
 from carefulness_ros.ros import qos
@@ -51,12 +57,12 @@ class SegmentationNode(Node):
 
     def _on_velocity(self, msg: TangentialVelocity) -> None:
         t0 = time.perf_counter()
-        speed = float(msg.speed)
-        if not math.isfinite(speed) or speed < 0:
+        speed, speed_all = float(msg.speed), float(msg.speed_all)
+        if readable_speed(speed) != speed or readable_speed(speed_all) != speed_all:
             self._invalid += 1
-            self._monitor.warn("invalid", f"velocity sample with speed={speed} read as rest")
-            speed = 0.0
-        segment = self._stage.update(stamp_ns(msg.header), speed)
+            self._monitor.warn("invalid", f"velocity sample with speed={speed}, speed_all={speed_all} read as rest")
+            speed, speed_all = readable_speed(speed), readable_speed(speed_all)
+        segment = self._stage.update(stamp_ns(msg.header), speed, speed_all)
         if segment is not None:
             self._pub.publish(segment_to_msg(segment, msg.header.frame_id))  # first: the final label waits for it
             self.get_logger().debug(f"segment {segment.sequence}: {segment.duration_s:.2f} s")

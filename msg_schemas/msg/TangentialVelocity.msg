@@ -8,3 +8,5 @@ float32 v                # mean vertical flow over the moving region [px/s], ima
 float32 speed            # tangential velocity V = sqrt(u^2 + v^2 + dt^2) [px/s] (paper Eq. 1)
 float32 dt               # time between the two frames of the flow pair [s]
 float32 moving_fraction  # fraction of the 320x240 image counted as moving [0..1]
+float32 speed_all        # V over every moving blob where region.follow_radius kept only some, else = speed [px/s]
+                         # (segmentation.follow_fallback reads it; 0 from a publisher that does not fill it)

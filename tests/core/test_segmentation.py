@@ -190,3 +190,71 @@ def test_the_valley_rule_is_off_in_the_paper_front_end() -> None:
     assert front_end("paper").segmentation.valley_depth == 0.0
     v = series((5, 0.1), (20, 60.0), (12, 10.0), (20, 60.0), (5, 0.1))
     assert len(feed(Segmenter(PAPER), v)) == 1
+
+
+FALLBACK = SegmentationConfig(follow_fallback=True)
+
+
+def feed_both(segmenter: Segmenter, followed, every) -> list:
+    out = []
+    for i, (v, a) in enumerate(zip(followed, every, strict=True)):
+        s = segmenter.update(i * P, float(v), float(a))
+        if s is not None:
+            out.append(s)
+    return out
+
+
+def test_the_fallback_keeps_a_movement_only_every_blobs_speed_saw() -> None:
+    # the followed V(t) sees the first movement; the second began away from the followed point: only every blob's
+    followed = series((10, 0.1), (20, 40.0), (15, 0.1), (25, 0.1), (10, 0.1))
+    every = series((10, 0.1), (20, 40.0), (15, 0.1), (25, 30.0), (10, 0.1))
+    segments = feed_both(Segmenter(FALLBACK), followed, every)
+    assert [(s.start_ns // P, s.end_ns // P) for s in segments] == [(9, 30), (44, 70)]
+    assert [s.sequence for s in segments] == [1, 2]
+    assert segments[1].speeds[1:].tolist() == [30.0] * 25  # its V(t) is every blob's
+    segmenter = Segmenter(FALLBACK)
+    feed_both(segmenter, followed, every)
+    assert segmenter.counters.fallback_segments == 1 and segmenter.counters.segments == 2
+    # off (the default), the second movement is lost, as with follow_radius alone
+    assert len(feed_both(Segmenter(SegmentationConfig()), followed, every)) == 1
+
+
+def test_the_fallback_drops_a_movement_the_followed_speed_has_a_part_of() -> None:
+    # a walker holds every blob's V(t) above tau around the arm's movement: the long movement it makes is not kept
+    followed = series((10, 0.1), (5, 0.1), (20, 60.0), (5, 0.1), (10, 0.1))
+    every = series((10, 0.1), (5, 25.0), (20, 60.0), (5, 25.0), (10, 0.1))
+    segments = feed_both(Segmenter(FALLBACK), followed, every)
+    assert [(s.start_ns // P, s.end_ns // P) for s in segments] == [(14, 35)]
+
+
+def test_the_fallback_waits_for_an_open_followed_movement_and_keeps_its_own_if_that_one_is_too_short() -> None:
+    # every blob's movement ends while the followed one is open; the followed one then ends under 1 s
+    followed = series((10, 0.1), (18, 0.1), (10, 50.0), (10, 0.1))
+    every = series((10, 0.1), (20, 30.0), (8, 0.1), (10, 0.1))
+    followed[25:28] = 50.0  # the followed movement starts 3 samples before every blob's ends, lasts 13 samples
+    segmenter = Segmenter(FALLBACK)
+    out = [segmenter.update(i * P, float(v), float(a)) for i, (v, a) in enumerate(zip(followed, every, strict=True))]
+    ended = [(i, s) for i, s in enumerate(out) if s is not None]
+    assert [(s.start_ns // P, s.end_ns // P) for _, s in ended] == [(9, 30)]
+    assert ended[0][0] == 38  # published when the followed movement ended too short, not when it ended itself
+    # had the followed one lasted a second, it would have been kept instead
+    longer = followed.copy()
+    longer[38:45] = 50.0
+    segments = feed_both(Segmenter(FALLBACK), longer, every)
+    assert [(s.start_ns // P, s.end_ns // P) for s in segments] == [(24, 45)]
+
+
+def test_without_speed_all_the_fallback_changes_nothing() -> None:
+    v = series((10, 0.1), (20, 30.0), (8, 0.1), (30, 12.0), (5, 0.1), (16, 50.0), (10, 0.1))
+    plain = feed(Segmenter(SegmentationConfig()), v)
+    assert [(s.start_ns, s.end_ns, s.sequence) for s in feed(Segmenter(FALLBACK), v)] == \
+        [(s.start_ns, s.end_ns, s.sequence) for s in plain]
+
+
+def test_reset_forgets_a_waiting_fallback_movement() -> None:
+    followed = series((10, 0.1), (18, 0.1), (10, 50.0))
+    every = series((10, 0.1), (20, 30.0), (8, 0.1))
+    segmenter = Segmenter(FALLBACK)
+    assert feed_both(segmenter, followed, every) == []  # waiting on the open followed movement
+    segmenter.reset()
+    assert feed_both(segmenter, series((10, 0.1)), series((10, 0.1))) == []

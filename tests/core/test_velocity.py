@@ -266,3 +266,17 @@ def test_a_hand_leaving_the_picture_is_not_followed() -> None:
     assert stage.follow is None
     t = FOLLOW_SETTLE_SAMPLES * NS // 15
     assert stage.update(t, _blobs(WALKER), DT).moving_fraction > 0  # nothing followed: every blob counts
+
+
+def test_speed_all_is_every_blobs_speed_where_follow_radius_leaves_some_out() -> None:
+    stage = _following(RegionConfig(follow_radius=30.0), HAND)
+    t = FOLLOW_SETTLE_SAMPLES * NS // 15
+    rest = stage.update(t, _blobs(WALKER), DT)  # the followed region is still, the walker moves
+    assert rest.speed == pytest.approx(DT) and rest.speed_all == pytest.approx(40.0, rel=1e-3)
+    both = stage.update(t + NS // 15, _blobs(HAND, WALKER), DT)
+    assert both.speed == pytest.approx(120.0, rel=1e-3)
+    assert both.speed_all == pytest.approx(120.0, rel=1e-3)  # the 0.9 quantile of both blobs: the hand's speed
+    assert stage.follow == pytest.approx((59.5, 164.5))  # reading every blob leaves the followed point alone
+    alone = stage.update(t + 2 * NS // 15, _blobs(HAND), DT)
+    assert alone.speed_all is None  # nothing left out: the same as speed
+    assert VelocityStage(RegionConfig()).update(0, _blobs(HAND, WALKER), DT).speed_all is None

@@ -138,3 +138,19 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
                    for n in (2, 0))
     assert lead.segments[0].start_ns < paper.segments[0].start_ns == int(first.stamps[
         np.searchsorted(first.stamps, paper.segments[0].start_ns)])
+
+
+def test_every_blobs_series_of_the_follow_front_end_is_cached_with_the_followed_one(
+        tmp_path: Path, tiny_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from carefulness_ros.core.pipeline import front_end
+
+    monkeypatch.setenv("CAREFULNESS_CACHE", str(tmp_path / "cache"))
+    config = front_end("follow")
+    fresh = extract.extract(tiny_bag, config, use_cache=False)
+    extract.extract(tiny_bag, config)
+    cached = extract.extract(tiny_bag, config)
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 1
+    assert fresh.speeds_all.shape == fresh.speeds.shape and np.array_equal(cached.speeds_all, fresh.speeds_all)
+    assert [(s.start_ns, s.end_ns) for s in cached.segments] == [(s.start_ns, s.end_ns) for s in fresh.segments]
+    assert len(fresh.segments) == 1
+    assert len(extract.extract(tiny_bag).speeds_all) == 0  # without follow_radius there is one series

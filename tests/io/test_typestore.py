@@ -22,7 +22,7 @@ def _rclpy_messages() -> list:
     label.segment_start, label.segment_end = Time(sec=10, nanosec=5), Time(sec=11, nanosec=500_000_000)
     seg = m.MotionSegment(sample_period=1 / 15, speed=[1.0, 2.5, 7.25], asymmetry=0.33, sequence=3)
     seg.start, seg.end = Time(sec=1, nanosec=2), Time(sec=3, nanosec=4)
-    vel = m.TangentialVelocity(u=1.5, v=-2.0, speed=2.5, dt=0.0667, moving_fraction=0.04)
+    vel = m.TangentialVelocity(u=1.5, v=-2.0, speed=2.5, dt=0.0667, moving_fraction=0.04, speed_all=31.5)
     ann = m.MovementAnnotation(kind=m.MovementAnnotation.KIND_TRANSPORT, label=m.MovementAnnotation.LABEL_CAREFUL,
                                subject_id="G1-03", scenario="shelves")
     flow = m.FlowField(dt=0.066, width=2, height=1)

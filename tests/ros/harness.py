@@ -54,14 +54,16 @@ class Harness:
         assert self.spin_until(matched), f"no subscriber matched on {topic}"
         return pub
 
-    def publish_speeds(self, pub: Any, speeds: list[float], rate_hz: int = 15) -> None:
-        """One TangentialVelocity per value, stamped i / rate_hz s, spinning between them."""
+    def publish_speeds(self, pub: Any, speeds: list[float], rate_hz: int = 15,
+                       speeds_all: list[float] | None = None) -> None:
+        """One TangentialVelocity per value (speed_all from speeds_all, else the same), stamped i / rate_hz s,
+        spinning between them."""
         from carefulness_msgs.msg import TangentialVelocity
 
         from carefulness_ros.ros.convert import to_time
 
-        for i, v in enumerate(speeds):
-            msg = TangentialVelocity(speed=v, dt=1 / rate_hz)
+        for i, (v, a) in enumerate(zip(speeds, speeds if speeds_all is None else speeds_all, strict=True)):
+            msg = TangentialVelocity(speed=v, dt=1 / rate_hz, speed_all=a)
             msg.header.stamp = to_time(i * 1_000_000_000 // rate_hz)
             pub.publish(msg)
             self.executor.spin_once(timeout_sec=0.005)
