@@ -27,6 +27,7 @@ from carefulness_ros.core.segmentation import (
     Segment,
     SegmentationConfig,
     Segmenter,
+    readable_speed,
 )
 
 ANY_SERIES = 0  # Cancellation.start_ns of a restarted stage: whatever its predecessor had open is gone
@@ -170,11 +171,6 @@ class EarlyLabeller:
             return []
         self.open_start_ns = None
         return [EarlyLabel(start, stamp_ns, None, 0.5)]
-
-
-def readable_speed(raw: float) -> float:
-    """A velocity sample's speed as the segmentation stage reads it: NaN, infinite or negative is rest."""
-    return raw if math.isfinite(raw) and raw >= 0 else 0.0
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,11 @@ STAMP_TOLERANCE_S = 1e-3  # 15 samples of a 15 Hz camera are "1 s" even when sta
 FOLLOWED_SPANS = 16  # follow_fallback checks a movement against this many of the latest followed ones
 
 
+def readable_speed(raw: float) -> float:
+    """A velocity sample's speed as the segmentation stage reads it: NaN, infinite or negative is rest."""
+    return raw if math.isfinite(raw) and raw >= 0 else 0.0
+
+
 @dataclass(frozen=True)
 class SegmentationConfig:
     """Threshold segmentation; the defaults are the paper's, plus guards against broken streams."""

@@ -85,6 +85,11 @@ class VelocitySample:
     speed_all: float | None = None
 
     @property
+    def every_blob_speed(self) -> float:
+        """V over every kept blob: speed_all where follow_radius left some out, else speed."""
+        return self.speed if self.speed_all is None else self.speed_all
+
+    @property
     def geometry(self) -> tuple[float, float, float, float, float]:
         """(moving_fraction, centroid_x, centroid_y, extent_x, extent_y)."""
         return (self.moving_fraction, self.centroid_x, self.centroid_y, self.extent_x, self.extent_y)

@@ -244,7 +244,7 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
             stamps.append(sample.stamp_ns)
             speeds.append(sample.speed)
             geometry.append(sample.geometry)
-            speeds_all.append(sample.speed if sample.speed_all is None else sample.speed_all)
+            speeds_all.append(sample.every_blob_speed)
             sample_ms.append((time.perf_counter() - t0) * 1e3)
     finally:
         reader.close()

@@ -58,7 +58,7 @@ def msg_to_flow(msg: Any) -> tuple[int, np.ndarray, float]:
 def velocity_to_msg(sample: VelocitySample, frame_id: str) -> TangentialVelocity:
     msg = TangentialVelocity(u=sample.u, v=sample.v, speed=sample.speed, dt=sample.dt_s,
                              moving_fraction=sample.moving_fraction,
-                             speed_all=sample.speed if sample.speed_all is None else sample.speed_all)
+                             speed_all=sample.every_blob_speed)
     msg.header.stamp = to_time(sample.stamp_ns)
     msg.header.frame_id = frame_id
     return msg

@@ -15,15 +15,8 @@ from typing import Any
 from carefulness_msgs.msg import MotionSegment, TangentialVelocity
 from rclpy.node import Node
 
-from carefulness_ros.core.early import (
-    ANY_SERIES,
-    Cancellation,
-    EarlyConfig,
-    EarlyEvent,
-    EarlyRecognition,
-    readable_speed,
-)
-from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter
+from carefulness_ros.core.early import ANY_SERIES, Cancellation, EarlyConfig, EarlyEvent, EarlyRecognition
+from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter, readable_speed
 from carefulness_ros.io.images import stamp_ns
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import early_to_msg, segment_to_msg
