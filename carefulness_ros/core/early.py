@@ -188,7 +188,7 @@ def early_events(stamps: np.ndarray, speeds: np.ndarray, segmentation: Segmentat
     segmenter = Segmenter(segmentation)
     stage = EarlyRecognition(early)
     out: list[EarlyEvent | FinalSegment] = []
-    every = speeds if speeds_all is None or not len(speeds_all) else speeds_all
+    every = speeds if speeds_all is None else speeds_all
     for stamp, raw, raw_all in zip(stamps.tolist(), speeds.tolist(), every.tolist(), strict=True):
         segment = segmenter.update(int(stamp), readable_speed(raw), readable_speed(raw_all))
         if segment is not None:

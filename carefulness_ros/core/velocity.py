@@ -207,7 +207,9 @@ class VelocityStage:
         area = int(cv2.countNonZero(mask))
         if area == 0 or area / mask.size < self.config.min_area_fraction:
             return 0.0
-        u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2]) if self.config.region_speed == "signed" else (0, 0)
+        u = v = 0.0  # only the signed mean reads them
+        if self.config.region_speed == "signed":
+            u, v = (float(x) for x in cv2.mean(flow, mask=mask)[:2])
         return self._region_speed(flow, mask, u, v, keep_level=False)
 
     def _region_speed(self, flow: np.ndarray, mask: np.ndarray, u: float, v: float, keep_level: bool = True) -> float:

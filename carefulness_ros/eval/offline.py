@@ -74,7 +74,8 @@ def provisional_labels(features: BagFeatures, classifier: object, config: Pipeli
         return prediction.label, prediction.p_careful
 
     segmentation = (config or PipelineConfig()).segmentation
-    return early_labels(early_events(features.stamps, features.speeds, segmentation, early, features.speeds_all),
+    return early_labels(early_events(features.stamps, features.speeds, segmentation, early,
+                                     features.every_blob_speeds),
                         predict)
 
 

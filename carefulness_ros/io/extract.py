@@ -69,6 +69,11 @@ class BagFeatures:
     speeds_all: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     @property
+    def every_blob_speeds(self) -> np.ndarray:
+        """V(t) over every moving blob: speeds_all where follow_radius kept only some, else speeds."""
+        return self.speeds_all if len(self.speeds_all) else self.speeds
+
+    @property
     def duration_s(self) -> float:
         return float(self.stamps[-1] - self.origin_ns) / 1e9 if len(self.stamps) else 0.0
 
@@ -191,9 +196,8 @@ def segment_series(features: BagFeatures, config: SegmentationConfig) -> BagFeat
     segments: list[Segment] = []
     processing: list[float] = []
     ms = features.sample_ms
-    every = features.speeds_all if len(features.speeds_all) else features.speeds
     for i, (stamp, speed, speed_all) in enumerate(zip(features.stamps.tolist(), features.speeds.tolist(),
-                                                      every.tolist(), strict=True)):
+                                                      features.every_blob_speeds.tolist(), strict=True)):
         t0 = time.perf_counter()
         segment = segmenter.update(stamp, speed, speed_all)
         if segment is not None:
