@@ -35,9 +35,11 @@ def bottle_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return bag
 
 
-@pytest.mark.parametrize("region", [{"reversal_test": False}, {}], ids=["no-reversal-test", "default"])
-def test_bottle_clip_gives_segments_only_while_the_arm_moves(bottle_bag: Path, region: dict[str, object]) -> None:
-    config = PipelineConfig()
+@pytest.mark.parametrize("region", [{"reversal_test": False}, {}], ids=["no-reversal-test", "reversal-test"])
+def test_every_blobs_speed_on_the_bottle_clip_gives_segments_only_while_the_arm_moves(
+        bottle_bag: Path, region: dict[str, object]) -> None:
+    """The every-blob front end (the default before following), with and without the reversal test."""
+    config = front_end("every-blob")
     config = dataclasses.replace(config, region=dataclasses.replace(config.region, **region))
     f = extract(bottle_bag, config, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
@@ -46,12 +48,13 @@ def test_bottle_clip_gives_segments_only_while_the_arm_moves(bottle_bag: Path, r
     assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans
 
 
-def test_following_the_hand_on_the_bottle_clip_finds_no_movement_at_rest_and_most_movements(bottle_bag: Path) -> None:
-    """region.follow_radius (off by default) on real footage where the arm enters and leaves the picture: still
-    nothing in the still periods, at most one segment per movement, but movements that start away from where
-    the arm last left are lost (README "The front end")."""
+def test_following_the_hand_without_the_fallback_loses_a_movement_that_starts_elsewhere(bottle_bag: Path) -> None:
+    """region.follow_radius alone on real footage where the arm enters and leaves the picture: still nothing in
+    the still periods, at most one segment per movement, but movements that start away from where the arm last
+    left are lost (README "The front end")."""
     config = PipelineConfig()
-    config = dataclasses.replace(config, region=dataclasses.replace(config.region, follow_radius=30.0))
+    config = dataclasses.replace(config, segmentation=dataclasses.replace(config.segmentation, follow_fallback=False))
+    assert config.region.follow_radius > 0
     f = extract(bottle_bag, config, use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
     assert all(_inside_motion(a, b) for a, b in spans), spans
@@ -59,10 +62,10 @@ def test_following_the_hand_on_the_bottle_clip_finds_no_movement_at_rest_and_mos
     assert max(found) == 1 and sum(found) >= 6, spans  # 6 of 7 when this was written (the first is lost)
 
 
-def test_the_follow_front_end_gives_one_segment_per_arm_movement_on_the_bottle_clip(bottle_bag: Path) -> None:
-    """The named `follow` front end: follow_radius plus the fallback to every blob's movements that the followed
-    V(t) did not see, which gives back the movement that follow_radius alone loses."""
-    f = extract(bottle_bag, front_end("follow"), use_cache=False)
+def test_the_default_front_end_gives_one_segment_per_arm_movement_on_the_bottle_clip(bottle_bag: Path) -> None:
+    """The default front end: follow_radius plus the fallback to every blob's movements that the followed V(t)
+    did not see, which gives back the movement that follow_radius alone loses."""
+    f = extract(bottle_bag, PipelineConfig(), use_cache=False)
     spans = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in f.segments]
     assert all(_inside_motion(a, b) for a, b in spans), spans
     assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans

@@ -23,8 +23,9 @@ def add_parser(sub: Any) -> None:
         "carefulness synth/dataset, cut at the same tau). No model is involved.")
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="annotated bags, or directories holding bags")
     p.add_argument("--front-end", choices=FRONT_ENDS, default="default",
-                   help="named front-end configuration to score (default: %(default)s; paper: the paper's rule; "
-                   "follow: the default following the hand, with the fallback to every blob's movements)")
+                   help="named front-end configuration to score (default: %(default)s, which follows the "
+                   "hand; every-blob: V(t) over every moving blob, the default before following; paper: the "
+                   "paper's rule)")
     p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
                    help="optical flow to compute (default: the parameter file's, else farneback)")
     add_params_argument(p, "override the named front end's")

@@ -68,9 +68,9 @@ def _add_data_arguments(p: argparse.ArgumentParser) -> None:
                    "and evaluate it with the same method")
     p.add_argument("--front-end", choices=FRONT_ENDS, default="default",
                    help="named front-end configuration the V(t) features come from, before --params (default: "
-                   "%(default)s; paper: the paper's fixed thresholds and signed mean; follow: the default following "
-                   "the hand, for rooms where others move behind the person); the whole configuration is recorded "
-                   "in the model card")
+                   "%(default)s, which follows the hand; every-blob: V(t) over every moving blob, the default before "
+                   "following; paper: the paper's fixed thresholds and signed mean); the whole configuration is "
+                   "recorded in the model card")
     add_params_argument(p, "override --front-end's")
 
 

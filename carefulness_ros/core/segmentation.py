@@ -64,7 +64,7 @@ class SegmentationConfig:
     valley_rise: float = field(
         1.25, "How far V must rise above the valley's level (the highest V of its samples) to cut there", 1.0, 100.0)
     follow_fallback: bool = field(
-        False, "With region.follow_radius: also keep a movement of V(t) over every moving blob (the velocity "
+        True, "With region.follow_radius: also keep a movement of V(t) over every moving blob (the velocity "
         "sample's speed_all) that no movement of the followed V(t) overlapped, so a movement that begins away "
         "from the followed point is not lost; it is published when it ends, without provisional labels. Without "
         "follow_radius the two series are the same and nothing changes (README 'The front end')")

@@ -46,12 +46,13 @@ class RegionConfig:
         "does when drawn in whole pixels or re-quantised by strong compression, flickers in place, while a limb "
         "that moves keeps its direction from one sample to the next (README 'The front end')")
     follow_radius: float = field(
-        0.0, "Follow the hand: keep only the moving blobs whose bounding box comes within this distance [px] of "
+        30.0, "Follow the hand: keep only the moving blobs whose bounding box comes within this distance [px] of "
         "the point where the region last moved fastest (updated once it has moved 3 samples in a row; given up "
         "near the image border), so that "
         "someone walking by or other motion elsewhere in the room neither holds V(t) above tau at rest nor glues "
-        "movements together; it loses movements that start away from that point; 0 keeps every blob (README "
-        "'The front end')", 0.0, 10000.0)
+        "movements together; it loses movements that start away from that point (segmentation.follow_fallback "
+        "gives those back); in pixels of the flow image (30 at flow.width 320: scale it with the width); 0 keeps "
+        "every blob, as the every-blob front end does (README 'The front end')", 0.0, 10000.0)
     follow_timeout_s: float = field(
         3.0, "With follow_radius: after this long with blobs moving only away from the followed point (or a gap "
         "in the stream this long), the point is given up and every blob is kept until the region moves again "

@@ -209,7 +209,8 @@ def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConf
 
 # Fields added after models were first released, with the value every card written before them was trained on
 # (a card that lacks one read the features its way, not with the new default)
-BEFORE_FIELD = {"flow": {"brightness_model": "gain"}, "region": {"reversal_test": False}}
+BEFORE_FIELD = {"flow": {"brightness_model": "gain"}, "region": {"reversal_test": False, "follow_radius": 0.0},
+                "segmentation": {"follow_fallback": False}}
 
 
 def card_front_end(features: dict[str, Any]) -> PipelineConfig:

@@ -117,8 +117,8 @@ def test_the_region_speed_follows_a_moving_object_on_a_still_noisy_background() 
 def test_limbs_moving_in_opposite_directions_do_not_cancel() -> None:
     opposite = [(40.0, 0.0), (-40.0, 0.0)]
     assert np.median(moving_speeds(opposite, RegionConfig())) == pytest.approx(40.0, rel=0.15)
-    signed = np.median(moving_speeds(opposite, RegionConfig(region_speed="signed")))
-    assert signed < 10.0  # the paper's signed mean: the two halves cancel
+    signed = np.median(moving_speeds(opposite, RegionConfig(region_speed="signed", follow_radius=0.0)))
+    assert signed < 10.0  # the paper's signed mean over every blob: the two halves cancel
 
 
 def test_a_large_movement_that_starts_in_a_still_scene_keeps_its_region() -> None:
@@ -146,7 +146,8 @@ def colour_camera(img: np.ndarray, rng: np.random.Generator, gain: float) -> np.
 def flicker_speeds(model: str, moving: bool = False) -> list[float]:
     rng = np.random.default_rng(5)
     scene = clipping_scene()
-    pipeline = FeaturePipeline(dataclasses.replace(front_end("default"), flow=FlowConfig(brightness_model=model)))
+    # every blob: the whole scene slides when moving, so following one point of it would measure the follow rule
+    pipeline = FeaturePipeline(dataclasses.replace(front_end("every-blob"), flow=FlowConfig(brightness_model=model)))
     speeds = []
     for i in range(150):
         t = i / 30

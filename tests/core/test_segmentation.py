@@ -215,8 +215,8 @@ def test_the_fallback_keeps_a_movement_only_every_blobs_speed_saw() -> None:
     segmenter = Segmenter(FALLBACK)
     feed_both(segmenter, followed, every)
     assert segmenter.counters.fallback_segments == 1 and segmenter.counters.segments == 2
-    # off (the default), the second movement is lost, as with follow_radius alone
-    assert len(feed_both(Segmenter(SegmentationConfig()), followed, every)) == 1
+    # off, the second movement is lost, as with follow_radius alone
+    assert len(feed_both(Segmenter(SegmentationConfig(follow_fallback=False)), followed, every)) == 1
 
 
 def test_the_fallback_drops_a_movement_the_followed_speed_has_a_part_of() -> None:

@@ -140,12 +140,12 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
         np.searchsorted(first.stamps, paper.segments[0].start_ns)])
 
 
-def test_every_blobs_series_of_the_follow_front_end_is_cached_with_the_followed_one(
+def test_every_blobs_series_of_the_following_front_end_is_cached_with_the_followed_one(
         tmp_path: Path, tiny_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from carefulness_ros.core.pipeline import front_end
 
     monkeypatch.setenv("CAREFULNESS_CACHE", str(tmp_path / "cache"))
-    config = front_end("follow")
+    config = front_end("default")
     fresh = extract.extract(tiny_bag, config, use_cache=False)
     extract.extract(tiny_bag, config)
     cached = extract.extract(tiny_bag, config)
@@ -153,4 +153,4 @@ def test_every_blobs_series_of_the_follow_front_end_is_cached_with_the_followed_
     assert fresh.speeds_all.shape == fresh.speeds.shape and np.array_equal(cached.speeds_all, fresh.speeds_all)
     assert [(s.start_ns, s.end_ns) for s in cached.segments] == [(s.start_ns, s.end_ns) for s in fresh.segments]
     assert len(fresh.segments) == 1
-    assert len(extract.extract(tiny_bag).speeds_all) == 0  # without follow_radius there is one series
+    assert len(extract.extract(tiny_bag, front_end("every-blob")).speeds_all) == 0  # without following: one series

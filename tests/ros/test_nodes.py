@@ -175,7 +175,7 @@ def test_velocity_node_measures_a_moving_patch() -> None:
         assert h.spin_until(lambda: len(out) >= 2)
         for sample in out:
             assert sample.speed == pytest.approx(50.0, rel=1e-3)
-            assert sample.speed_all == sample.speed  # without follow_radius every blob is the region
+            assert sample.speed_all == sample.speed  # one blob: every blob is the followed region
             assert sample.moving_fraction == pytest.approx(80 * 100 / (240 * 320))
         assert (out[0].header.stamp.sec, out[0].header.stamp.nanosec) == (1, 0)
         assert node._counters["invalid_flows"] == 1
