@@ -35,6 +35,10 @@ from carefulness_ros.ros.spin import spinning
 GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments", "carefulness/open_segment")
 READY_TIMEOUT_S = 30.0
 SETTLE_S = 3.0
+# camera frames the optical_flow node's subscription holds here (live: 1); a recorded bag's frames are all wanted
+CAMERA_QUEUE_DEPTH = 10
+# how long the flow node's diagnostics (1 Hz) may take to report the last frames it received
+FRAMES_REPORT_S = 3.0
 
 
 @dataclass
@@ -66,7 +70,8 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     first = opening.stamp_ns
     compressed = image_type == COMPRESSED
     params: dict[str, list[tuple[str, str]]] = {
-        "optical_flow": [("image_transport", "compressed" if compressed else "raw")]}
+        "optical_flow": [("image_transport", "compressed" if compressed else "raw"),
+                         ("camera_queue_depth", str(CAMERA_QUEUE_DEPTH))]}
     if model is not None:
         params["classifier"] = [("model", str(model))]
     if flow_method:
@@ -140,6 +145,14 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
             time.sleep(0.1)
             if len(rec.labels) != count:
                 count, quiet_since = len(rec.labels), time.monotonic()
+        sent = player.primed + player.report.read  # only the image topic is played
+        reported_by = time.monotonic() + FRAMES_REPORT_S
+        while flow_frames[0] < sent and time.monotonic() < reported_by and not launcher.failed:
+            time.sleep(0.1)
+        if flow_frames[0] < sent:
+            player.report.note(f"{sent - flow_frames[0]} of {sent} camera frames did not reach the optical_flow "
+                               "node (best-effort link under load), so labels may differ from offline evaluation; "
+                               "replay slower with --rate")
         return player.report
     finally:
         launcher.stop()

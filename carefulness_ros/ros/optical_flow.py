@@ -50,15 +50,19 @@ class OpticalFlowNode(Node):
                             "camera/image_raw), compressed (CompressedImage on camera/image_raw/compressed) "
                             "or auto (both)", choices=("auto", "raw", "compressed"))
         self._frame_id = declare(self, "frame_id", "", "frame_id of the outputs (empty: the camera's)")
+        depth = declare(self, "camera_queue_depth", 1, "Camera frames the subscription holds while this node is "
+                        "busy (best effort either way): 1, live, keeps only the newest; through-ROS evaluation "
+                        "sets 10, so that a loaded machine does not lose frames a recorded bag holds", low=1, high=100)
         self._params = StageParameters(self, FlowConfig, "flow", on_change=self._rebuild)
         self._stage = OpticalFlowStage(self._params.config)
         self._counters = {"frames": 0, "dropped_superseded": 0, "invalid_images": 0, "errors": 0}
         self._pub = self.create_publisher(FlowField, "carefulness/flow", qos.STAGE)
         self._debug = self.create_publisher(Image, "carefulness/debug/flow_image", qos.DEBUG)
         if transport in ("auto", "raw"):
-            self.create_subscription(Image, "camera/image_raw", self._on_image, qos.CAMERA_IN)
+            self.create_subscription(Image, "camera/image_raw", self._on_image, qos.camera_in(depth))
         if transport in ("auto", "compressed"):
-            self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image, qos.CAMERA_IN)
+            self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image,
+                                     qos.camera_in(depth))
         self._monitor = StageMonitor(self, "optical flow", self._all_counters)
         self._lock = threading.Condition()
         # kept frames waiting for the worker (see PENDING_FRAMES); beyond that the oldest is dropped

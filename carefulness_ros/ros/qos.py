@@ -13,6 +13,13 @@ from rclpy.qos import (
 # Camera input: what camera drivers publish (best effort). Depth 1: the newest frame wins.
 CAMERA_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+
+
+def camera_in(depth: int) -> QoSProfile:
+    """CAMERA_IN holding `depth` frames that arrive while the node's callback is busy."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
 # What the camera source publishes: the standard sensor-data profile.
 CAMERA_OUT = qos_profile_sensor_data
 # Pipeline topics between our nodes: reliable, a few samples of slack.

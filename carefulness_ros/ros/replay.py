@@ -85,6 +85,7 @@ class BagPlayer(Node):
                 self.report.note(f"{name} holds no messages")
         self._images = {c.topic for c in self._connections if c.msgtype in IMAGE_TYPES}
         self._noted = 0
+        self.primed = 0  # publish_first's messages, sent before playback
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -98,6 +99,7 @@ class BagPlayer(Node):
         clocks = {t: FrameClock(t, ReadReport(self.path)) for t in self._images}
         for connection, t_ns, raw in messages_of(self._reader, self._connections):
             self._bag_publishers[connection.topic].publish(self._restamped(clocks, connection.topic, t_ns, raw))
+            self.primed += 1
             return
 
     def _restamped(self, clocks: dict[str, FrameClock], topic: str, t_ns: int, raw: bytes) -> bytes:

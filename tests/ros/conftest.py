@@ -27,6 +27,7 @@ def offline_and_through_ros(random_model: Path,
     r1 = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(offline))
     assert r1.returncode == 0, r1.stderr
     r2 = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(live), "--through-ros",
-             "--rate", "0.5")  # half real time: a slow machine's graph still sees every frame (camera QoS keeps 1)
+             "--rate", "0.5")  # half real time, and the camera link holds 10 frames: a loaded machine loses none
     assert r2.returncode == 0, r2.stderr
+    assert "did not reach the optical_flow node" not in r2.stderr, r2.stderr  # else the comparisons cannot hold
     return json.loads(offline.read_text()), json.loads(live.read_text())

@@ -78,6 +78,20 @@ def test_optical_flow_node_publishes_flow_at_15_hz_in_px_per_s() -> None:
         assert node._counters["dropped_superseded"] == 0
 
 
+def test_the_camera_subscription_keeps_the_newest_frame_unless_told_to_hold_more() -> None:
+    """Live, the camera link holds one frame (the newest wins); through-ROS evaluation asks for 10."""
+    with ros() as h:
+        live = h.add(OpticalFlowNode(context=h.context))
+        held = h.add(OpticalFlowNode(context=h.context, namespace="held",
+                                     parameter_overrides=[Parameter("camera_queue_depth", Parameter.Type.INTEGER,
+                                                                    10)]))
+        for node, depth in ((live, 1), (held, 10)):  # (the graph API reports no depth: the node's own objects)
+            camera = {s.topic_name: (s.qos_profile.depth, s.qos_profile.reliability) for s in node.subscriptions
+                      if "camera" in s.topic_name}
+            assert camera == {node.resolve_topic_name(t): (depth, qos.CAMERA_IN.reliability)
+                              for t in ("camera/image_raw", "camera/image_raw/compressed")}
+
+
 def test_a_stalled_flow_worker_loses_no_kept_frame_until_its_queue_is_full() -> None:
     import threading
 
