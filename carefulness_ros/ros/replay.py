@@ -25,6 +25,7 @@ from carefulness_ros.io.bags import (
     with_header_stamp,
 )
 from carefulness_ros.io.errors import BagError
+from carefulness_ros.io.msg_versions import recorded_converter
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import to_time
 
@@ -84,6 +85,16 @@ class BagPlayer(Node):
             if sum(c.msgcount for c in self._connections if c.topic == name) == 0:
                 self.report.note(f"{name} holds no messages")
         self._images = {c.topic for c in self._connections if c.msgtype in IMAGE_TYPES}
+        # topics of our own types recorded with an older definition: converted, or refused here
+        self._converters: dict[int, Callable[[bytes], bytes]] = {}
+        for c in self._connections:
+            try:
+                convert, note = recorded_converter(c)
+            except BagError as err:
+                raise BagError(f"{path}: {err}") from None
+            if convert is not None and note is not None:
+                self._converters[c.id] = convert
+                self.report.note(note)
         self._noted = 0
         self.primed = 0  # publish_first's messages, sent before playback
         self.finished = threading.Event()
@@ -98,9 +109,14 @@ class BagPlayer(Node):
         playback will stamp it."""
         clocks = {t: FrameClock(t, ReadReport(self.path)) for t in self._images}
         for connection, t_ns, raw in messages_of(self._reader, self._connections):
-            self._bag_publishers[connection.topic].publish(self._restamped(clocks, connection.topic, t_ns, raw))
+            sent = self._restamped(clocks, connection.topic, t_ns, self._converted(connection, raw))
+            self._bag_publishers[connection.topic].publish(sent)
             self.primed += 1
             return
+
+    def _converted(self, connection: Any, raw: bytes) -> bytes:
+        convert = self._converters.get(connection.id)
+        return raw if convert is None else convert(raw)
 
     def _restamped(self, clocks: dict[str, FrameClock], topic: str, t_ns: int, raw: bytes) -> bytes:
         """The message as published: camera frames carry the stamp FrameClock chooses (their header stamp
@@ -141,7 +157,7 @@ class BagPlayer(Node):
             delay = due - time.monotonic()
             if delay > 0 and self._stop.wait(delay):
                 return
-            sent = self._restamped(clocks, connection.topic, t_ns, raw)
+            sent = self._restamped(clocks, connection.topic, t_ns, self._converted(connection, raw))
             self._bag_publishers[connection.topic].publish(sent)
             self.report.read += 1
             while self._noted < len(self.report.notes):  # said once, as it happens
