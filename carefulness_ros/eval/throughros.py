@@ -39,6 +39,8 @@ SETTLE_S = 3.0
 CAMERA_QUEUE_DEPTH = 10
 # how long the flow node's diagnostics (1 Hz) may take to report the last frames it received
 FRAMES_REPORT_S = 3.0
+# how long the reported count of priming frames must stay the same before playback starts
+FRAMES_SETTLE_S = 1.5
 
 
 @dataclass
@@ -138,6 +140,7 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
                 raise BagError(f"the optical_flow node never received a frame ({launcher.failed or 'timeout'})")
             player.publish_first()
             time.sleep(0.2)
+        primed = _settled(flow_frames)  # the priming frames that arrived (DDS loses some of them, by design)
         player.start()
         player.finished.wait()
         count, quiet_since = len(rec.labels), time.monotonic()
@@ -145,17 +148,27 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
             time.sleep(0.1)
             if len(rec.labels) != count:
                 count, quiet_since = len(rec.labels), time.monotonic()
-        sent = player.primed + player.report.read  # only the image topic is played
+        sent = player.report.read  # only the image topic is played
         reported_by = time.monotonic() + FRAMES_REPORT_S
-        while flow_frames[0] < sent and time.monotonic() < reported_by and not launcher.failed:
+        while flow_frames[0] - primed < sent and time.monotonic() < reported_by and not launcher.failed:
             time.sleep(0.1)
-        if flow_frames[0] < sent:
-            player.report.note(f"{sent - flow_frames[0]} of {sent} camera frames did not reach the optical_flow "
-                               "node (best-effort link under load), so labels may differ from offline evaluation; "
-                               "replay slower with --rate")
+        if flow_frames[0] - primed < sent:
+            player.report.note(f"{sent - flow_frames[0] + primed} of {sent} camera frames did not reach the "
+                               "optical_flow node (best-effort link under load), so labels may differ from offline "
+                               "evaluation; replay slower with --rate")
         return player.report
     finally:
         launcher.stop()
+
+
+def _settled(count: list[int]) -> int:
+    """count[0] once the flow node's diagnostics (1 Hz) have reported the same value for FRAMES_SETTLE_S."""
+    value, since = count[0], time.monotonic()
+    while time.monotonic() - since < FRAMES_SETTLE_S:
+        time.sleep(0.1)
+        if count[0] != value:
+            value, since = count[0], time.monotonic()
+    return value
 
 
 def _early(msg: Any) -> EarlyLabel:

@@ -26,7 +26,7 @@ STAGES: dict[str, tuple[tuple[str, type[Any]], ...]] = {
 # The graph's plain parameters (declared with ros/params.py declare), by node: name -> default, whose type is the
 # parameter's. tests/ros/test_params_file_nodes.py checks this against the nodes.
 PLAIN: dict[str, dict[str, Any]] = {
-    "optical_flow": {"image_transport": "auto", "frame_id": ""},
+    "optical_flow": {"image_transport": "auto", "frame_id": "", "camera_queue_depth": 1},
     "velocity": {},
     "segmentation": {},
     "classifier": {"model": ""},

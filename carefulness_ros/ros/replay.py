@@ -96,7 +96,6 @@ class BagPlayer(Node):
                 self._converters[c.id] = convert
                 self.report.note(note)
         self._noted = 0
-        self.primed = 0  # publish_first's messages, sent before playback
         self.finished = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -111,7 +110,6 @@ class BagPlayer(Node):
         for connection, t_ns, raw in messages_of(self._reader, self._connections):
             sent = self._restamped(clocks, connection.topic, t_ns, self._converted(connection, raw))
             self._bag_publishers[connection.topic].publish(sent)
-            self.primed += 1
             return
 
     def _converted(self, connection: Any, raw: bytes) -> bytes:

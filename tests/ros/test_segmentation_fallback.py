@@ -30,12 +30,12 @@ def _segments(args: list[str]) -> tuple[list[MotionSegment], SegmentationCounter
 
 
 def test_the_node_keeps_the_movement_only_speed_all_carries() -> None:
-    out, counters = _segments(["test", "--ros-args", "-p", "segmentation.follow_fallback:=true"])
+    out, counters = _segments(["test"])  # follow_fallback is on by default
     assert [(s.start.sec * NS + s.start.nanosec, len(s.speed)) for s in out] == [(9 * NS // 15, 21),
                                                                                  (44 * NS // 15, 26)]
     assert [s.sequence for s in out] == [1, 2] and counters.fallback_segments == 1
 
 
 def test_without_follow_fallback_the_node_reads_speed_only() -> None:
-    out, counters = _segments(["test"])
+    out, counters = _segments(["test", "--ros-args", "-p", "segmentation.follow_fallback:=false"])
     assert len(out) == 1 and counters.fallback_segments == 0
