@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.typestore import PACKAGE, typestore
@@ -27,13 +27,15 @@ def recorded_converter(connection: Any) -> tuple[Callable[[bytes], bytes] | None
     recorded no definition); else (a function converting one serialized message, a note saying what it does).
     BagError when the recorded definition differs in more than fields added since."""
     msgtype = connection.msgtype
-    definition = getattr(getattr(connection, "msgdef", None), "data", None)
-    if not msgtype.startswith(f"{PACKAGE}/") or not definition:
+    msgdef = getattr(connection, "msgdef", None)
+    definition = getattr(msgdef, "data", None)
+    kind = getattr(getattr(msgdef, "format", None), "name", "MSG")
+    if not msgtype.startswith(f"{PACKAGE}/") or not definition or kind != "MSG":  # an IDL one: nothing to compare
         return None, None
     current = typestore()
     try:
         recorded_types = get_types_from_msg(definition, msgtype)
-    except Exception:  # an IDL or unreadable definition: nothing to compare with; play as recorded
+    except TypesysError:  # an unreadable definition: nothing to compare with; play as recorded
         return None, None
     if msgtype not in recorded_types or msgtype not in current.fielddefs:
         return None, None
@@ -44,12 +46,12 @@ def recorded_converter(connection: Any) -> tuple[Callable[[bytes], bytes] | None
     where = f"{connection.topic} was recorded with another {msgtype}"
     changed = [name for name, kind in recorded_fields.items() if dict(fields).get(name) != kind]
     if changed:
-        raise BagError(f"{where} ({', '.join(changed)} differ from this release's, or are gone); play it with the "
-                       "release that recorded it")
+        raise BagError(f"{where}, whose {', '.join(changed)} this release defines otherwise or not at all; play it "
+                       "with the release that recorded it")
     added = [(name, kind) for name, kind in fields if name not in recorded_fields]
     cannot = [name for name, (node, detail) in added if node.name != "BASE" or detail[0] not in _ZEROS]
     if cannot:
-        raise BagError(f"{where} (without {', '.join(cannot)}, which has no zero to fill in); play it with the "
+        raise BagError(f"{where}, without {', '.join(cannot)}, which have no zero to fill in; play it with the "
                        "release that recorded it")
     old = get_typestore(Stores.ROS2_JAZZY)
     old.register({msgtype: recorded_types[msgtype]})

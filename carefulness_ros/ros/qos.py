@@ -10,16 +10,16 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-# Camera input: what camera drivers publish (best effort). Depth 1: the newest frame wins.
-CAMERA_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
 
-
-def camera_in(depth: int) -> QoSProfile:
-    """CAMERA_IN holding `depth` frames that arrive while the node's callback is busy."""
+def camera_in(depth: int = 1) -> QoSProfile:
+    """Camera input: what camera drivers publish (best effort), holding `depth` frames that arrive while the
+    node's callback is busy."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
 
+
+# Depth 1: the newest frame wins.
+CAMERA_IN = camera_in(1)
 # What the camera source publishes: the standard sensor-data profile.
 CAMERA_OUT = qos_profile_sensor_data
 # Pipeline topics between our nodes: reliable, a few samples of slack.

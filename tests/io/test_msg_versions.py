@@ -89,8 +89,8 @@ def test_a_recording_whose_fields_changed_is_refused_in_one_sentence(tmp_path: P
             recorded_converter(conn)
     finally:
         reader.close()
-    assert str(err.value) == (f"/carefulness/velocity was recorded with another {VELOCITY} (speed differ from this "
-                              "release's, or are gone); play it with the release that recorded it")
+    assert str(err.value) == (f"/carefulness/velocity was recorded with another {VELOCITY}, whose speed this release "
+                              "defines otherwise or not at all; play it with the release that recorded it")
 
 
 def test_replay_plays_an_older_recording_to_todays_subscribers(tmp_path: Path) -> None:
@@ -112,3 +112,19 @@ def test_replay_plays_an_older_recording_to_todays_subscribers(tmp_path: Path) -
     assert [(m.speed, m.speed_all) for m in received] == [(float(i + 2), 0.0) for i in range(5)]
     assert player.report.notes == [f"/carefulness/velocity was recorded with another {VELOCITY}, without "
                                    "speed_all: played with speed_all 0"]
+
+
+def test_recordings_without_a_comparable_definition_and_other_packages_types_are_played_as_they_are() -> None:
+    from types import SimpleNamespace
+
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    def conn(msgtype: str, definition: str | None, kind: MessageDefinitionFormat = MessageDefinitionFormat.MSG) -> Any:
+        msgdef = None if definition is None else MessageDefinition(kind, definition)
+        return SimpleNamespace(topic="/t", msgtype=msgtype, msgdef=msgdef)
+
+    assert recorded_converter(conn(VELOCITY, None)) == (None, None)  # older rosbag2 stored none
+    assert recorded_converter(conn(VELOCITY, "")) == (None, None)
+    assert recorded_converter(conn(VELOCITY, "module carefulness_msgs {};", MessageDefinitionFormat.IDL)) == (None,
+                                                                                                               None)
+    assert recorded_converter(conn("sensor_msgs/msg/Image", "uint32 height")) == (None, None)  # not ours to judge
