@@ -40,11 +40,12 @@ def recorded_converter(connection: Any) -> tuple[Callable[[bytes], bytes] | None
     if msgtype not in recorded_types or msgtype not in current.fielddefs:
         return None, None
     recorded_fields = dict(recorded_types[msgtype][1])
-    fields = current.fielddefs[msgtype][1]
-    if recorded_fields == dict(fields):
+    fields = current.fielddefs[msgtype][1]  # in order: the added ones are filled in where they stand
+    known = dict(fields)
+    if recorded_fields == known:
         return None, None
     where = f"{connection.topic} was recorded with another {msgtype}"
-    changed = [name for name, kind in recorded_fields.items() if dict(fields).get(name) != kind]
+    changed = [name for name, kind in recorded_fields.items() if known.get(name) != kind]
     if changed:
         raise BagError(f"{where}, whose {', '.join(changed)} this release defines otherwise or not at all; play it "
                        "with the release that recorded it")
