@@ -4,6 +4,10 @@ Optionally (valley_depth > 0) a movement still above tau is also cut at a valley
 valley_samples samples, well below the movement's peak, then rose again. Something moving steadily in the
 background, such as a passer-by at the back of the room, holds V above tau between two arm movements; its
 level is the valley's floor, and the arm's next movement is the rise out of it.
+
+Where the velocity stage follows the hand (region.follow_radius), each sample also carries V(t) over every moving
+blob, and the same rule runs on it beside: follow_fallback keeps its movements that no followed movement overlaps,
+and follow_span_s gives a followed movement the span of every blob's movement around it.
 """
 
 from __future__ import annotations
@@ -68,6 +72,17 @@ class SegmentationConfig:
         "sample's speed_all) that no movement of the followed V(t) overlapped, so a movement that begins away "
         "from the followed point is not lost; it is published when it ends, without provisional labels. Without "
         "follow_radius the two series are the same and nothing changes (README 'The front end')")
+    follow_span_s: float = field(
+        1.0, "With region.follow_radius: a followed movement takes the span of every blob's movement around it. "
+        "It starts where every blob's V(t) (speed_all) rose above tau, when that was at most this long before the "
+        "followed V(t) rose and V over every blob stayed above tau since; it ends where every blob's V(t) falls "
+        "below tau, when that comes at most this long after the followed end and that movement of every blob's "
+        "rose at most this long before the followed one (else the label is not held). The added samples are "
+        "every blob's V(t); neighbouring movements bound both ends. Following loses the first and last part of a "
+        "movement whose blobs are away from the point left by the movement before; a passer-by keeps every "
+        "blob's V(t) above tau for longer and is left out by the limit. The final label comes up to this much "
+        "later when every blob's V(t) runs on. 0 turns it off; without follow_radius the two series are the "
+        "same and nothing changes (README 'The front end')", 0.0, 10.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -110,6 +125,8 @@ class SegmentationCounters:
     too_long: int = 0
     valley_cuts: int = 0  # movements ended at a valley above tau (valley_depth)
     fallback_segments: int = 0  # follow_fallback: movements of every blob's V(t) that no followed one overlapped
+    span_starts: int = 0  # follow_span_s: followed movements started earlier, where every blob's V(t) rose
+    span_ends: int = 0  # follow_span_s: followed movements ended later, where every blob's V(t) fell
     backwards_resets: int = 0
     duplicate_stamps: int = 0
 
@@ -145,6 +162,17 @@ class _Open:
     valley_at: int = -1  # index in speeds of that valley's lowest sample (-1: none since the peak)
 
 
+@dataclass
+class _Tail:
+    """follow_span_s: a followed movement that has ended while every blob's V(t) is still above tau."""
+
+    segment: Segment
+    stamps: list[int] = dc_field(default_factory=list)  # every blob's samples from the followed end on
+    speeds: list[float] = dc_field(default_factory=list)
+    below: int = 0  # consecutive samples of every blob's V(t) below tau at the tail
+    first_below_ns: int = 0
+
+
 class Segmenter:
     """V(t) samples in, finished movements of at least min_duration_s out."""
 
@@ -157,32 +185,131 @@ class Segmenter:
         self._sequence = 0
         # the rest samples since the last segment, reset or gap: the lead-in of the next movement
         self._rest: deque[tuple[int, float]] = deque(maxlen=max(1, self.config.onset_lead_samples))
-        # follow_fallback: the same rule on every blob's V(t), the followed movements' spans it is checked against,
-        # its movement that waits for the open followed one to end, and what is ready to be returned
-        self._fallback = (Segmenter(dataclasses.replace(self.config, follow_fallback=False))
-                          if self.config.follow_fallback else None)
+        # follow_fallback and follow_span_s read every blob's V(t) through the same rule, run beside this one
+        c = self.config
+        self._every = (Segmenter(dataclasses.replace(c, follow_fallback=False, follow_span_s=0.0))
+                       if c.follow_fallback or c.follow_span_s > 0 else None)
+        # follow_fallback: the followed movements' spans its movements are checked against, and those of its
+        # movements that wait for the open followed one to end
         self._followed_spans: deque[tuple[int, int]] = deque(maxlen=FOLLOWED_SPANS)
         self._pending: list[Segment] = []
-        # two movements ending on one sample (the overlap test makes it all but impossible): the second
-        # comes out with the next sample
+        # follow_span_s: every blob's latest samples (a start is moved back at most follow_span_s), the followed
+        # movement that waits for every blob's V(t) to fall, and the end of the latest movement published
+        self._span_ns = round(c.follow_span_s * NS_PER_S)
+        self._recent: deque[tuple[int, float]] = deque(
+            maxlen=math.ceil(c.follow_span_s / c.sample_period_s) + c.onset_lead_samples + 2)
+        self._tail: _Tail | None = None
+        self._last_end_ns: int | None = None
+        self._opened_from_rest = False  # set by _update: this sample opened a movement after rest
+        self._published = 0  # with every blob's V(t) read, sequence numbers are given in the order published
+        # movements finished on one sample (the overlap test makes it all but impossible): the later ones come
+        # out with the next samples
         self._ready: deque[Segment] = deque()
 
     def update(self, stamp_ns: int, speed: float, speed_all: float | None = None) -> Segment | None:
-        """Feed one sample (speed_all: V over every blob, read with follow_fallback; None: the same as speed);
-        returns a segment when this sample ends a long-enough movement."""
+        """Feed one sample (speed_all: V over every blob, read with follow_fallback and follow_span_s; None: the
+        same as speed); returns a segment when this sample ends a long-enough movement."""
+        self._opened_from_rest = False
         segment = self._update(stamp_ns, speed)
-        if self._fallback is None:
+        if self._every is None:
             return segment
-        self._check_fallback(segment, self._fallback.update(stamp_ns, speed if speed_all is None else speed_all))
+        every = speed if speed_all is None else speed_all
+        candidate = self._every.update(stamp_ns, every)
         if segment is not None:
-            self._ready.appendleft(segment)
-        return self._ready.popleft() if self._ready else None
+            self._followed_spans.append((segment.start_ns, segment.end_ns))
+        if self._tail is not None:
+            if segment is not None:  # (follow_span_s over 1 s) the next followed movement has ended meanwhile
+                self._end_tail(sum(1 for t in self._tail.stamps if t < segment.start_ns), segment.start_ns)
+            else:
+                self._follow_tail(stamp_ns, every)
+        if self._span_ns and self._opened_from_rest:
+            self._start_at_every_blob()
+        if segment is not None and self._waits_for_every_blob(segment, every):
+            self._tail = _Tail(segment, [stamp_ns], [every])  # every blob's V(t) runs on: wait for it to fall
+            segment = None
+        if segment is not None:
+            self._ready.append(segment)
+        if self.config.follow_fallback:
+            self._check_fallback(candidate)
+        self._recent.append((stamp_ns, every))
+        if not self._ready:
+            return None
+        self._published += 1
+        out = dataclasses.replace(self._ready.popleft(), sequence=self._published)
+        self._last_end_ns = out.end_ns if self._last_end_ns is None else max(self._last_end_ns, out.end_ns)
+        return out
 
-    def _check_fallback(self, followed: Segment | None, candidate: Segment | None) -> None:
+    def _waits_for_every_blob(self, segment: Segment, every: float) -> bool:
+        """follow_span_s: the followed movement has just ended; every blob's V(t) is still above tau in a movement
+        that rose no earlier than follow_span_s before this one (one that rose earlier is something else moving:
+        waiting for it would only delay the label)."""
+        e = self._every._open if self._every is not None else None
+        return (self._span_ns > 0 and self._open is None and every > self.config.tau and e is not None
+                and e.start_ns < segment.end_ns
+                and segment.start_ns - e.start_ns <= self._span_ns + STAMP_TOLERANCE_S * NS_PER_S)
+
+    def _start_at_every_blob(self) -> None:
+        """follow_span_s: the movement just opened starts where every blob's V(t) rose, if that was recent."""
+        o, e = self._open, self._every._open if self._every is not None else None
+        if o is None or e is None or e.start_ns >= o.start_ns:
+            return
+        if o.start_ns - e.start_ns > self._span_ns + STAMP_TOLERANCE_S * NS_PER_S:
+            return  # every blob's V(t) rose long before: something else was moving (a passer-by)
+        floor = max(self._last_end_ns or 0, self._tail.segment.end_ns if self._tail is not None else 0)
+        # every blob's samples up to the crossing of tau take the place of the followed onset lead-in
+        lead = [(t, v) for t, v in self._recent if e.start_ns <= t < o.crossed_ns and t > floor]
+        if not lead or lead[0][0] >= o.start_ns:
+            return
+        own = sum(1 for t in o.stamps if t < o.crossed_ns)
+        o.start_ns = lead[0][0]
+        o.stamps[:own] = [t for t, _ in lead]
+        o.speeds[:own] = [v for _, v in lead]
+        self.counters.span_starts += 1
+
+    def _follow_tail(self, stamp_ns: int, every: float) -> None:
+        """follow_span_s: extend the waiting movement while every blob's V(t) stays above tau, for at most
+        follow_span_s (else it ends as the followed V(t) ended it); a gap or a backwards stamp ends the wait."""
+        c, t = self.config, self._tail
+        assert t is not None
+        last = t.stamps[-1]
+        if stamp_ns == last:
+            return
+        if stamp_ns < last or (stamp_ns - last) / NS_PER_S > c.max_gap_s:
+            self._end_tail(0, t.segment.end_ns)  # the stream broke: the followed movement as it ended
+            return
+        if every > c.tau:
+            t.below = 0
+        else:
+            if t.below == 0:
+                t.first_below_ns = stamp_ns
+            t.below += 1
+            if t.below >= c.end_hold_samples:
+                self._end_tail(len(t.stamps) - (t.below - 1), t.first_below_ns)
+                return
+        t.stamps.append(stamp_ns)
+        t.speeds.append(every)
+        if (stamp_ns - t.segment.end_ns) > self._span_ns + STAMP_TOLERANCE_S * NS_PER_S:
+            self._end_tail(0, t.segment.end_ns)  # still moving: a passer-by, not the followed movement's end
+
+    def _end_tail(self, keep: int, end_ns: int) -> None:
+        """Publish the waiting movement with its first `keep` samples of every blob's V(t), ended at end_ns; a
+        followed movement opened meanwhile (it may yet become one) bounds it."""
+        t = self._tail
+        assert t is not None
+        self._tail = None
+        if self._open is not None and keep and end_ns > self._open.start_ns:
+            keep = sum(1 for s in t.stamps[:keep] if s < self._open.start_ns)
+            end_ns = self._open.start_ns
+        segment = t.segment
+        if keep > 0:
+            self.counters.span_ends += 1
+            speeds = np.concatenate([segment.speeds, np.asarray(t.speeds[:keep], np.float32)])
+            segment = dataclasses.replace(segment, end_ns=end_ns, speeds=speeds)
+        self._ready.append(dataclasses.replace(segment, ended_by_ns=self._last_ns or segment.ended_by_ns))
+
+    def _check_fallback(self, candidate: Segment | None) -> None:
         """follow_fallback: keep every-blob movements that no followed movement overlaps (waiting while one is
         open that may still become a movement)."""
-        if followed is not None:
-            self._followed_spans.append((followed.start_ns, followed.end_ns))
         if candidate is not None:
             self._pending.append(candidate)
         waiting = []
@@ -196,10 +323,9 @@ class Segmenter:
         self._pending = waiting
 
     def _release(self, segment: Segment) -> None:
-        self._sequence += 1
         self.counters.segments += 1
         self.counters.fallback_segments += 1
-        self._ready.append(dataclasses.replace(segment, sequence=self._sequence))
+        self._ready.append(segment)
 
     def _update(self, stamp_ns: int, speed: float) -> Segment | None:
         c = self.config
@@ -230,6 +356,7 @@ class Segmenter:
                 stamps = [s for s, _ in lead] + [stamp_ns]
                 self._open = _Open(start_ns=stamps[0], crossed_ns=stamp_ns, stamps=stamps,
                                    speeds=[v for _, v in lead] + [speed], peak=speed)
+                self._opened_from_rest = True
             else:
                 self._remember_rest(stamp_ns, speed)
             return None
@@ -259,7 +386,10 @@ class Segmenter:
     @property
     def open_segment(self) -> OpenSegment | None:
         """The movement under way, or None at rest (what early recognition classifies)."""
-        o = self._open
+        o, t = self._open, self._tail
+        if t is not None:  # follow_span_s: the followed movement has ended and waits; a newer one shows after it
+            speeds = [*t.segment.speeds.tolist(), *t.speeds]
+            return OpenSegment(t.segment.start_ns, t.stamps[-1], speeds, len(speeds))
         return None if o is None else OpenSegment(o.start_ns, o.stamps[-1], o.speeds, len(o.speeds))
 
     def _rises_from_valley(self, segment: _Open, speed: float) -> bool:
@@ -317,8 +447,10 @@ class Segmenter:
         """Forget any open movement (e.g. after the upstream was restarted)."""
         self._drop_open()
         self._last_ns = None
-        if self._fallback is not None:
-            self._fallback.reset()
+        if self._every is not None:
+            self._every.reset()
             self._followed_spans.clear()
             self._pending = []
-            self._ready.clear()
+            self._recent.clear()
+            if self._tail is not None:  # it had ended: it comes out, as it ended, with the next sample
+                self._end_tail(0, self._tail.segment.end_ns)

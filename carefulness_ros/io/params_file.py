@@ -210,7 +210,10 @@ def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConf
 # Fields added after models were first released, with the value every card written before them was trained on
 # (a card that lacks one read the features its way, not with the new default)
 BEFORE_FIELD = {"flow": {"brightness_model": "gain"}, "region": {"reversal_test": False, "follow_radius": 0.0},
-                "segmentation": {"follow_fallback": False}}
+                "segmentation": {"follow_fallback": False, "follow_span_s": 0.0}}
+# Parameters that change nothing unless the region follows the hand (region.follow_radius > 0): without it the
+# velocity node's two series are the same
+ONLY_WHILE_FOLLOWING = ("segmentation.follow_fallback", "segmentation.follow_span_s")
 
 
 def card_front_end(features: dict[str, Any]) -> PipelineConfig:
@@ -228,10 +231,13 @@ def card_front_end(features: dict[str, Any]) -> PipelineConfig:
 
 
 def differences(a: PipelineConfig, b: PipelineConfig) -> list[tuple[str, Any, Any]]:
-    """(parameter name as the nodes declare it, value in a, value in b) for every field that differs."""
+    """(parameter name as the nodes declare it, value in a, value in b) for every field that differs (those of
+    ONLY_WHILE_FOLLOWING not, when neither follows the hand)."""
     out = []
     for f in dataclasses.fields(a):
         x, y = getattr(a, f.name), getattr(b, f.name)
         out += [(f"{f.name}.{g.name}", getattr(x, g.name), getattr(y, g.name)) for g in dataclasses.fields(x)
                 if getattr(x, g.name) != getattr(y, g.name)]
+    if a.region.follow_radius == 0 and b.region.follow_radius == 0:
+        out = [d for d in out if d[0] not in ONLY_WHILE_FOLLOWING]
     return out

@@ -192,7 +192,7 @@ def test_the_valley_rule_is_off_in_the_paper_front_end() -> None:
     assert len(feed(Segmenter(PAPER), v)) == 1
 
 
-FALLBACK = SegmentationConfig(follow_fallback=True)
+FALLBACK = SegmentationConfig(follow_fallback=True, follow_span_s=0.0)  # the fallback alone
 
 
 def feed_both(segmenter: Segmenter, followed, every) -> list:

@@ -134,3 +134,21 @@ def test_a_card_written_before_the_reversal_test_reads_as_trained_without_it() -
     old = card_front_end({"front_end": "default", "pipeline": today})
     assert not old.region.reversal_test
     assert differences(old, PipelineConfig()) == [("region.reversal_test", False, True)]
+
+
+def test_a_card_written_before_the_follow_span_reads_as_trained_without_it() -> None:
+    """segmentation.follow_span_s came with the models retrained on it: a card without it was trained on the
+    followed spans as they were, which is a difference today; without following it changes nothing."""
+    today = config_to_dict(PipelineConfig())
+    del today["segmentation"]["follow_span_s"]
+    old = card_front_end({"front_end": "default", "pipeline": today})
+    assert old.segmentation.follow_span_s == 0.0 and PipelineConfig().segmentation.follow_span_s > 0
+    assert differences(old, PipelineConfig()) == [("segmentation.follow_span_s", 0.0, 1.0)]
+    # neither follows the hand: the two series are the same, so the fallback and the span are no difference
+    every_blob = front_end("every-blob")
+    no_span = dataclasses.replace(every_blob, segmentation=dataclasses.replace(
+        every_blob.segmentation, follow_span_s=0.0, follow_fallback=True))
+    assert differences(no_span, every_blob) == []
+    # one of the two follows: every one of them counts
+    assert [d[0] for d in differences(old, every_blob)] == ["region.follow_radius", "segmentation.follow_fallback",
+                                                            "segmentation.follow_span_s"]

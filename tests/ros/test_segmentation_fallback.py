@@ -39,3 +39,24 @@ def test_the_node_keeps_the_movement_only_speed_all_carries() -> None:
 def test_without_follow_fallback_the_node_reads_speed_only() -> None:
     out, counters = _segments(["test", "--ros-args", "-p", "segmentation.follow_fallback:=false"])
     assert len(out) == 1 and counters.fallback_segments == 0
+
+
+# every blob's V(t) rises 8 samples before the followed one and falls 5 samples after it
+SPAN_FOLLOWED = [0.1] * 20 + [0.1] * 8 + [40.0] * 20 + [0.1] * 25
+SPAN_EVERY = [0.1] * 20 + [15.0] * 8 + [45.0] * 20 + [15.0] * 5 + [0.1] * 20
+
+
+@pytest.mark.parametrize(("span", "expected"), [("1.0", (19, 53)), ("0.0", (27, 48))])
+def test_the_node_gives_a_followed_movement_every_blobs_span(span: str, expected: tuple[int, int]) -> None:
+    args = ["test", "--ros-args", "-p", f"segmentation.follow_span_s:={span}"]
+    with ros(args) as h:
+        node = h.add(SegmentationNode(context=h.context))
+        out = h.collect(MotionSegment, "carefulness/segments", qos.STAGE)
+        pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
+        h.publish_speeds(pub, SPAN_FOLLOWED, speeds_all=SPAN_EVERY)
+        h.spin_until(lambda: len(out) >= 1, timeout=3.0)
+        assert len(out) == 1
+        start = out[0].start.sec * NS + out[0].start.nanosec
+        assert (round(start * 15 / NS), len(out[0].speed)) == (expected[0], expected[1] - expected[0])
+        assert (node._stage.counters.span_starts, node._stage.counters.span_ends) == \
+            ((1, 1) if span == "1.0" else (0, 0))
