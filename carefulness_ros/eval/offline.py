@@ -39,14 +39,16 @@ class BagOutcome:
 
 
 def label_features(features: BagFeatures, classifier: object) -> list[LabelledSegment]:
-    """Classify every segment of a bag; recognition time = stage time on the ending frame + inference."""
+    """Classify every segment of a bag; recognition time = the stamp time from the movement's end to the frame
+    that released it (segmentation.end_hold_samples, follow_span_s) + stage time on that frame + inference."""
     out = []
     for segment, stage_ms in zip(features.segments, features.processing_ms, strict=True):
         t0 = time.perf_counter()
         prediction = classifier.predict(segment.speeds)  # type: ignore[attr-defined]
         infer_ms = (time.perf_counter() - t0) * 1e3
+        wait_ms = max(0, (segment.ended_by_ns or segment.end_ns) - segment.end_ns) / 1e6
         out.append(LabelledSegment(str(features.path), segment.start_ns, segment.end_ns, prediction.label,
-                                   prediction.p_careful, stage_ms + infer_ms, segment.speeds,
+                                   prediction.p_careful, wait_ms + stage_ms + infer_ms, segment.speeds,
                                    prefix_labels(segment, features.stamps, prediction.label, classifier)))
     return out
 

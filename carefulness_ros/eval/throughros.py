@@ -56,7 +56,8 @@ class _Recording:
 def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None, annotations: Path | None = None,
                          rate: float = 1.0, log: Callable[[str], None] | None = None,
                          flow_method: str | None = None, params_file: Path | None = None) -> BagOutcome:
-    """Labels of the live graph on this bag; recognition time = label arrival - publication of the end frame.
+    """Labels of the live graph on this bag; recognition time = label arrival - publication of the frame at the
+    movement's end (the segment's end stamp; the frame that released it when the end is not a frame's).
     `params_file` goes to the nodes (before `flow_method`, which overrides its flow.method)."""
     reader = open_reader(bag)
     try:
@@ -181,8 +182,8 @@ def _early(msg: Any) -> EarlyLabel:
 def _labelled(rec: _Recording, bag: Path) -> list[LabelledSegment]:
     out = []
     for msg, arrived in rec.labels:
-        key = stamp_ns(msg.header)
-        ended = rec.published.get(key)
+        key = stamp_ns(msg.header)  # the frame that released the segment
+        ended = rec.published.get(time_ns(msg.segment_end), rec.published.get(key))
         out.append(LabelledSegment(str(bag), time_ns(msg.segment_start), time_ns(msg.segment_end),
                                    "C" if msg.label == CarefulnessLabel.CAREFUL else "NC", float(msg.p_careful),
                                    (arrived - ended) * 1e3 if ended is not None else float("nan"),
