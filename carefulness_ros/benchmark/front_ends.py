@@ -40,26 +40,30 @@ def front_end_params(name: str, params_file: Path | None = None) -> dict[str, li
 
 def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_minutes: float, model: Path | None,
                        log: Callable[[str], None] = print, params_file: Path | None = None) -> dict[str, Any]:
-    """Latency runs and one load run per front end, alternating between them (each with `params_file` over it)."""
-    params = {name: front_end_params(name, params_file) for name in names}
+    """Latency runs and one load run per front end, alternating between them (each with `params_file` over it,
+    or with its own: an entry NAME:FILE)."""
+    files = {name: Path(name.partition(":")[2]) if name.partition(":")[2] else params_file for name in names}
+    params = {name: front_end_params(name.partition(":")[0], files[name]) for name in names}
     method = {name: dict(params[name].get("optical_flow", [])).get("flow.method", "farneback") for name in names}
-    out: dict[str, Any] = {name: {"run_medians": [], "cpu_of_one_core_pipeline": None, "cpu_by_node": {}}
-                           for name in names}
+    out: dict[str, Any] = {name: {"run_medians": [], "end_run_medians": [], "cpu_of_one_core_pipeline": None,
+                                  "cpu_by_node": {}} for name in names}
     for i in range(runs):
         for name in names:
             log(f"latency run {i + 1}/{runs}, front end {name}: {seconds:.0f} s ...")
-            r = live_run(seconds, model, method[name], node_params=params[name], params_file=params_file)
+            r = live_run(seconds, model, method[name], node_params=params[name], params_file=files[name])
             if r.latencies_ms:
                 out[name]["run_medians"].append(statistics.median(r.latencies_ms))
+                out[name]["end_run_medians"].append(statistics.median(r.end_latencies_ms))
             if load_minutes <= 0:
                 _keep_cpu(out[name], r, seconds)
     if load_minutes > 0:
         for name in names:
             log(f"load run, front end {name}: {load_minutes:.1f} min ...")
             _keep_cpu(out[name], live_run(load_minutes * 60, model, method[name], node_params=params[name],
-                                          params_file=params_file), load_minutes * 60)
+                                          params_file=files[name]), load_minutes * 60)
     for name in names:
         out[name]["latency_median_ms"] = median_or_none(out[name]["run_medians"])
+        out[name]["end_latency_median_ms"] = median_or_none(out[name]["end_run_medians"])
     return out
 
 
@@ -70,19 +74,26 @@ def _keep_cpu(into: dict[str, Any], run: Any, seconds: float) -> None:
 
 
 def format_comparison(result: dict[str, Any]) -> str:
+    """One line per front end: latency from the releasing frame, from the movement's end, and CPU."""
     names = list(result)
     base = result[names[0]]
-    lines = ["front end   latency median [ms] (runs)                 CPU of one core, pipeline (by node)"]
+    lines = ["front end   latency median [ms] (runs)   from the movement's end [ms]   CPU of one core, pipeline "
+             "(by node)"]
     for name in names:
         r = result[name]
         lat, cpu = r["latency_median_ms"], r["cpu_of_one_core_pipeline"]
+        end = r.get("end_latency_median_ms")
         ratio = ""
         if name != names[0] and lat and base["latency_median_ms"]:
             ratio = f"  x{lat / base['latency_median_ms']:.2f}, {lat - base['latency_median_ms']:+.1f} ms"
+        end_text = "-" if end is None else f"{end:.1f}"
+        if name != names[0] and end and base.get("end_latency_median_ms"):
+            end_text += f" ({end - base['end_latency_median_ms']:+.1f} ms)"
         runs = ", ".join(f"{x:.1f}" for x in r["run_medians"])
         cpu_text = "-" if cpu is None else f"{100 * cpu:.0f}%"
         if cpu is not None and name != names[0] and base["cpu_of_one_core_pipeline"]:
             cpu_text += f" (x{cpu / base['cpu_of_one_core_pipeline']:.2f})"
         nodes = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["cpu_by_node"].items())
-        lines.append(f"{name:<10}  {('-' if lat is None else f'{lat:.1f}')} ({runs}){ratio}   {cpu_text} ({nodes})")
+        lines.append(f"{name:<10}  {('-' if lat is None else f'{lat:.1f}')} ({runs}){ratio}   {end_text}   "
+                     f"{cpu_text} ({nodes})")
     return "\n".join(lines)

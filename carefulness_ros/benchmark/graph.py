@@ -30,6 +30,9 @@ def _proc_times(pid: int) -> tuple[float, int]:
 @dataclass
 class LiveRun:
     latencies_ms: list[float] = field(default_factory=list)
+    # arrival of each label minus the stamp of its movement's end: latencies_ms plus the stamp time the
+    # segmentation waited after the end before it released the movement (end_hold_samples, follow_span_s)
+    end_latencies_ms: list[float] = field(default_factory=list)
     # where the time goes: arrival here minus the frame stamp, for every V(t) sample and every segment
     velocity_latency_ms: list[float] = field(default_factory=list)
     segment_latency_ms: list[float] = field(default_factory=list)
@@ -71,15 +74,18 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
               log: Callable[[str], None], params_file: Path | None = None) -> None:
     from carefulness_msgs.msg import CarefulnessLabel, MotionSegment, TangentialVelocity
 
-    from carefulness_ros.io.images import stamp_ns
+    from carefulness_ros.io.images import stamp_ns, time_ns
     from carefulness_ros.ros import qos
     from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
 
     def age_ms(msg: Any) -> float:
         return (node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6
 
-    label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels",
-                                         lambda msg: run.latencies_ms.append(age_ms(msg)), qos.LABELS)
+    def on_label(msg: Any) -> None:
+        run.latencies_ms.append(age_ms(msg))
+        run.end_latencies_ms.append((node.get_clock().now().nanoseconds - time_ns(msg.segment_end)) / 1e6)
+
+    label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
     node.create_subscription(MotionSegment, "carefulness/segments",
                              lambda msg: run.segment_latency_ms.append(age_ms(msg)), qos.STAGE)
 

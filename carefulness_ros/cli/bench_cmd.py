@@ -30,9 +30,11 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--soak-minutes", type=float, default=0.0,
                    help="instead of the measures: a soak run with injected faults (dropped frames, a camera gap, "
                    "stamp jumps, two killed nodes), checking that every segment gets exactly one label")
-    p.add_argument("--compare-front-ends", nargs="+", default=None, metavar="NAME",
+    p.add_argument("--compare-front-ends", nargs="+", default=None, metavar="NAME[:FILE]",
                    help="instead of the measures: latency (--runs x --seconds) and CPU (--load-minutes) of these "
-                   "named front ends (e.g. paper default), interleaved in one run, with the ratio to the first")
+                   "named front ends (e.g. paper default), interleaved in one run, with the ratio to the first; "
+                   "NAME:FILE puts that parameter file over the named front end instead of --params (e.g. "
+                   "default:before.yaml default, to measure a parameter change)")
     p.add_argument("--transport", action="store_true",
                    help="instead of the measures: one DDS hop per message size (camera frames, flow fields), "
                    "reliable and best effort, with Fast DDS defaults and with launch_scripts/"
@@ -72,9 +74,12 @@ def _bench(args: argparse.Namespace) -> int:
         from carefulness_ros.benchmark.front_ends import compare_front_ends, format_comparison
         from carefulness_ros.core.pipeline import FRONT_ENDS
 
-        unknown = [n for n in args.compare_front_ends if n not in FRONT_ENDS]
+        unknown = [n for n in args.compare_front_ends if n.partition(":")[0] not in FRONT_ENDS]
         if unknown:
-            raise UserError(f"unknown front end {unknown[0]!r}; use {', '.join(FRONT_ENDS)}")
+            raise UserError(f"unknown front end {unknown[0].partition(':')[0]!r}; use {', '.join(FRONT_ENDS)}")
+        for entry in args.compare_front_ends:  # a file the nodes would refuse: exit 2, before any run
+            if entry.partition(":")[2]:
+                read_params(Path(entry.partition(":")[2]), PipelineConfig(), "")
         result = compare_front_ends(args.compare_front_ends, args.runs, args.seconds, args.load_minutes,
                                     args.model, log=lambda s: print(s, file=sys.stderr, flush=True),
                                     params_file=args.params)

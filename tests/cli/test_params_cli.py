@@ -218,3 +218,14 @@ def test_bench_gives_the_file_over_each_named_front_end(tmp_path: Path) -> None:
     paper = dict(front_end_params("paper", path)["velocity"])
     assert paper["region.magnitude_threshold"] == "25.0" and paper["region.region_speed"] == "signed"
     assert front_end_params("default", path) == {"velocity": [("region.magnitude_threshold", "25.0")]}
+
+
+def test_bench_compares_a_named_front_end_with_its_own_file_and_refuses_a_bad_one_first(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = _file(tmp_path, BAD["unknown"][0])  # type: ignore[arg-type]
+    status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", f"default:{bad}")
+    assert status == 2
+    assert err == [f"carefulness bench: --params {bad}: region.magnitude is not a parameter of velocity; "
+                   "did you mean region.magnitude_threshold?"]
+    status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", "nonesuch:x.yaml")
+    assert status == 1 and err == ["carefulness bench: unknown front end 'nonesuch'; use default, every-blob, paper"]
