@@ -133,6 +133,9 @@ def test_ctrl_c_reports_what_was_computed(short_bag: Path, tmp_path: Path, rando
     while not [p for p in cache.glob("*.npz") if ".tmp." not in p.name] and time.monotonic() < deadline \
             and proc.poll() is None:
         time.sleep(0.05)  # waiting for the first bag's result to land, with a deadline
+    # the cache file is written before the bag's segments are cut from its series (milliseconds); the second
+    # bag's flow then takes seconds: interrupt inside it, not inside the first bag's last step
+    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130
