@@ -231,13 +231,22 @@ class Segmenter:
             self._ready.append(segment)
         if self.config.follow_fallback:
             self._check_fallback(candidate)
-        self._recent.append((stamp_ns, every))
+        self._remember_every(stamp_ns, every)
         if not self._ready:
             return None
         self._published += 1
         out = dataclasses.replace(self._ready.popleft(), sequence=self._published)
         self._last_end_ns = out.end_ns if self._last_end_ns is None else max(self._last_end_ns, out.end_ns)
         return out
+
+    def _remember_every(self, stamp_ns: int, every: float) -> None:
+        """follow_span_s: keep every blob's latest samples, as the stage reads them (a repeated stamp is not a
+        sample; a backwards one starts the history afresh)."""
+        if self._recent and stamp_ns <= self._recent[-1][0]:
+            if stamp_ns == self._recent[-1][0]:
+                return
+            self._recent.clear()
+        self._recent.append((stamp_ns, every))
 
     def _waits_for_every_blob(self, segment: Segment, every: float) -> bool:
         """follow_span_s: the followed movement has just ended; every blob's V(t) is still above tau in a movement

@@ -107,3 +107,17 @@ def test_provisional_labels_follow_the_widened_movement_and_end_with_its_final()
     assert not [e for e in events[1:] if isinstance(e, Cancellation)]
     labels = early_labels(events, lambda prefix: ("C", 0.7))
     assert labels and not [lab for lab in labels if lab.cancelled]
+
+
+def test_repeated_and_backwards_stamps_do_not_enter_the_moved_start() -> None:
+    followed = series((20, 0.1), (8, 0.1), (20, 40.0), (5, 0.1), (20, 0.1))
+    every = series((20, 0.1), (8, 15.0), (20, 45.0), (5, 15.0), (20, 0.1))
+    segmenter = Segmenter(SPAN)
+    out = []
+    for i, (v, a) in enumerate(zip(followed, every, strict=True)):
+        for _ in range(2 if 20 <= i < 28 else 1):  # every sample of every blob's rise arrives twice
+            s = segmenter.update(i * P, float(v), float(a))
+            if s is not None:
+                out.append(s)
+    assert [(s.start_ns // P, s.end_ns // P) for s in out] == [(19, 53)]
+    assert len(out[0].speeds) == 34 and len(set(out[0].speeds[:9].tolist())) == 2  # each stamp once

@@ -18,13 +18,14 @@ FOLLOWED = [0.1] * 10 + [40.0] * 20 + [0.1] * 40 + [0.1] * 5
 EVERY = [0.1] * 10 + [40.0] * 20 + [0.1] * 15 + [30.0] * 25 + [0.1] * 5
 
 
-def _segments(args: list[str]) -> tuple[list[MotionSegment], SegmentationCounters]:
+def _segments(args: list[str], followed: list[float] = FOLLOWED, every: list[float] = EVERY,
+              expected: int = 2) -> tuple[list[MotionSegment], SegmentationCounters]:
     with ros(args) as h:
         node = h.add(SegmentationNode(context=h.context))
         out = h.collect(MotionSegment, "carefulness/segments", qos.STAGE)
         pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
-        h.publish_speeds(pub, FOLLOWED, speeds_all=EVERY)
-        h.spin_until(lambda: len(out) >= 2, timeout=3.0)
+        h.publish_speeds(pub, followed, speeds_all=every)
+        h.spin_until(lambda: len(out) >= expected, timeout=3.0)
         counters = node._stage.counters  # what the diagnostics report
         return [*out], counters
 
@@ -48,15 +49,9 @@ SPAN_EVERY = [0.1] * 20 + [15.0] * 8 + [45.0] * 20 + [15.0] * 5 + [0.1] * 20
 
 @pytest.mark.parametrize(("span", "expected"), [("1.0", (19, 53)), ("0.0", (27, 48))])
 def test_the_node_gives_a_followed_movement_every_blobs_span(span: str, expected: tuple[int, int]) -> None:
-    args = ["test", "--ros-args", "-p", f"segmentation.follow_span_s:={span}"]
-    with ros(args) as h:
-        node = h.add(SegmentationNode(context=h.context))
-        out = h.collect(MotionSegment, "carefulness/segments", qos.STAGE)
-        pub = h.publisher(TangentialVelocity, "carefulness/velocity", qos.STAGE)
-        h.publish_speeds(pub, SPAN_FOLLOWED, speeds_all=SPAN_EVERY)
-        h.spin_until(lambda: len(out) >= 1, timeout=3.0)
-        assert len(out) == 1
-        start = out[0].start.sec * NS + out[0].start.nanosec
-        assert (round(start * 15 / NS), len(out[0].speed)) == (expected[0], expected[1] - expected[0])
-        assert (node._stage.counters.span_starts, node._stage.counters.span_ends) == \
-            ((1, 1) if span == "1.0" else (0, 0))
+    out, counters = _segments(["test", "--ros-args", "-p", f"segmentation.follow_span_s:={span}"], SPAN_FOLLOWED,
+                              SPAN_EVERY, expected=1)
+    assert len(out) == 1
+    start = out[0].start.sec * NS + out[0].start.nanosec
+    assert (round(start * 15 / NS), len(out[0].speed)) == (expected[0], expected[1] - expected[0])
+    assert (counters.span_starts, counters.span_ends) == ((1, 1) if span == "1.0" else (0, 0))
