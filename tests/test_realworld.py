@@ -10,7 +10,7 @@ import pytest
 
 from carefulness_ros.core.pipeline import PipelineConfig, front_end
 from carefulness_ros.core.segmentation import SegmentationConfig
-from carefulness_ros.io.extract import extract
+from carefulness_ros.io.extract import extract, segment_series
 from carefulness_ros.io.video import import_video
 from tests.conftest import cli, realworld
 
@@ -70,6 +70,21 @@ def test_the_default_front_end_gives_one_segment_per_arm_movement_on_the_bottle_
     assert all(_inside_motion(a, b) for a, b in spans), spans
     assert [sum(a < e and b > s for a, b in spans) for s, e in BOTTLE_MOVING] == [1] * len(BOTTLE_MOVING), spans
     assert f.counters["segmentation_fallback_segments"] >= 1
+    # the span (segmentation.follow_span_s) moved boundaries here, and nearer to where the eye reads them
+    assert f.counters["segmentation_span_starts"] + f.counters["segmentation_span_ends"] >= 1
+    without = segment_series(f, dataclasses.replace(PipelineConfig().segmentation, follow_span_s=0.0))
+    spans_without = [((s.start_ns - f.origin_ns) / 1e9, (s.end_ns - f.origin_ns) / 1e9) for s in without.segments]
+    assert len(spans_without) == len(BOTTLE_MOVING)
+    assert _boundary_error(spans) < _boundary_error(spans_without), (spans, spans_without)
+
+
+def _boundary_error(spans: list[tuple[float, float]]) -> float:
+    """Sum of |start − eye-read start| + |end − eye-read end| over the movements, each matched by overlap."""
+    total = 0.0
+    for s, e in BOTTLE_MOVING:
+        a, b = next((a, b) for a, b in spans if a < e and b > s)
+        total += abs(a - s) + abs(b - e)
+    return total
 
 
 def test_bottle_clip_evaluates_without_error(tmp_path: Path, random_model: Path) -> None:
