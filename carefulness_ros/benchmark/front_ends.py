@@ -38,12 +38,19 @@ def front_end_params(name: str, params_file: Path | None = None) -> dict[str, li
     return params
 
 
+def split_entry(entry: str, params_file: Path | None = None) -> tuple[str, Path | None]:
+    """An entry of --compare-front-ends: NAME (with `params_file`) or NAME:FILE (with FILE instead)."""
+    name, _, own = entry.partition(":")
+    return name, Path(own) if own else params_file
+
+
 def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_minutes: float, model: Path | None,
                        log: Callable[[str], None] = print, params_file: Path | None = None) -> dict[str, Any]:
     """Latency runs and one load run per front end, alternating between them (each with `params_file` over it,
     or with its own: an entry NAME:FILE)."""
-    files = {name: Path(name.partition(":")[2]) if name.partition(":")[2] else params_file for name in names}
-    params = {name: front_end_params(name.partition(":")[0], files[name]) for name in names}
+    entries = {name: split_entry(name, params_file) for name in names}
+    files = {name: file for name, (_, file) in entries.items()}
+    params = {name: front_end_params(front_end, files[name]) for name, (front_end, _) in entries.items()}
     method = {name: dict(params[name].get("optical_flow", [])).get("flow.method", "farneback") for name in names}
     out: dict[str, Any] = {name: {"run_medians": [], "end_run_medians": [], "cpu_of_one_core_pipeline": None,
                                   "cpu_by_node": {}} for name in names}

@@ -82,8 +82,9 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         return (node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6
 
     def on_label(msg: Any) -> None:
-        run.latencies_ms.append(age_ms(msg))
-        run.end_latencies_ms.append((node.get_clock().now().nanoseconds - time_ns(msg.segment_end)) / 1e6)
+        now = node.get_clock().now().nanoseconds
+        run.latencies_ms.append((now - stamp_ns(msg.header)) / 1e6)
+        run.end_latencies_ms.append((now - time_ns(msg.segment_end)) / 1e6)
 
     label_sub = node.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
     node.create_subscription(MotionSegment, "carefulness/segments",

@@ -71,15 +71,14 @@ def _bench(args: argparse.Namespace) -> int:
             result["segments_with_several_labels"] == 0
         return 0 if ok else 1
     if args.compare_front_ends:
-        from carefulness_ros.benchmark.front_ends import compare_front_ends, format_comparison
+        from carefulness_ros.benchmark.front_ends import compare_front_ends, format_comparison, split_entry
         from carefulness_ros.core.pipeline import FRONT_ENDS
 
-        unknown = [n for n in args.compare_front_ends if n.partition(":")[0] not in FRONT_ENDS]
-        if unknown:
-            raise UserError(f"unknown front end {unknown[0].partition(':')[0]!r}; use {', '.join(FRONT_ENDS)}")
-        for entry in args.compare_front_ends:  # a file the nodes would refuse: exit 2, before any run
-            if entry.partition(":")[2]:
-                read_params(Path(entry.partition(":")[2]), PipelineConfig(), "")
+        for name, file in (split_entry(e) for e in args.compare_front_ends):
+            if name not in FRONT_ENDS:
+                raise UserError(f"unknown front end {name!r}; use {', '.join(FRONT_ENDS)}")
+            if file is not None:  # a file the nodes would refuse: exit 2, before any run
+                read_params(file, PipelineConfig(), "")
         result = compare_front_ends(args.compare_front_ends, args.runs, args.seconds, args.load_minutes,
                                     args.model, log=lambda s: print(s, file=sys.stderr, flush=True),
                                     params_file=args.params)
