@@ -53,6 +53,12 @@ class RegionConfig:
         "movements together; it loses movements that start away from that point (segmentation.follow_fallback "
         "gives those back); in pixels of the flow image (30 at flow.width 320: scale it with the width); 0 keeps "
         "every blob, as the every-blob front end does (README 'The front end')", 0.0, 10000.0)
+    follow_window: float = field(
+        60.0, "With follow_radius: of the blobs kept near the followed point, only the pixels within this distance of "
+        "it count [px], so a passer-by's blob that reaches near the hand, or joins the arm's, adds nothing from its "
+        "far part, and the point (where the kept pixels move fastest) moves at most this far in one sample; 0 keeps "
+        "the near blobs whole; in pixels of the flow image (scale it with flow.width; README 'The front end')",
+        0.0, 10000.0)
     follow_timeout_s: float = field(
         3.0, "With follow_radius: after this long with blobs moving only away from the followed point (or a gap "
         "in the stream this long), the point is given up and every blob is kept until the region moves again "
@@ -253,7 +259,7 @@ class VelocityStage:
         near = (np.hypot(dx, dy) <= c.follow_radius) & kept
         if (near == kept).all():
             self._away_ns = None
-            return mask
+            return self._windowed(mask)
         if not near.any():
             if self._away_ns is None:
                 self._away_ns = stamp_ns
@@ -262,7 +268,23 @@ class VelocityStage:
                 return mask
             return np.zeros_like(mask)
         self._away_ns = None
-        return near.view(np.uint8)[labels]
+        return self._windowed(near.view(np.uint8)[labels])
+
+    def _windowed(self, mask: np.ndarray) -> np.ndarray:
+        """follow_window: the pixels of `mask` within follow_window of the followed point (`mask` itself when they
+        are all of them)."""
+        r = self.config.follow_window
+        if r <= 0 or self.follow is None:
+            return mask
+        fx, fy = self.follow
+        height, width = mask.shape
+        x0, x1 = int(max(0, fx - r)), int(min(width, fx + r + 1))
+        y0, y1 = int(max(0, fy - r)), int(min(height, fy + r + 1))
+        out = np.zeros_like(mask)
+        if x0 < x1 and y0 < y1:
+            ys, xs = np.ogrid[y0:y1, x0:x1]
+            out[y0:y1, x0:x1] = mask[y0:y1, x0:x1] & ((xs - fx) ** 2 + (ys - fy) ** 2 <= r * r).view(np.uint8)
+        return mask if cv2.countNonZero(out) == cv2.countNonZero(mask) else out
 
     def _fastest_point(self, mask: np.ndarray) -> tuple[float, float]:
         """Centroid of the region's pixels moving at least 0.95 times its speed_quantile of the magnitude (0.9

@@ -209,11 +209,12 @@ def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConf
 
 # Fields added after models were first released, with the value every card written before them was trained on
 # (a card that lacks one read the features its way, not with the new default)
-BEFORE_FIELD = {"flow": {"brightness_model": "gain"}, "region": {"reversal_test": False, "follow_radius": 0.0},
+BEFORE_FIELD = {"flow": {"brightness_model": "gain"},
+                "region": {"reversal_test": False, "follow_radius": 0.0, "follow_window": 0.0},
                 "segmentation": {"follow_fallback": False, "follow_span_s": 0.0}}
 # Parameters that change nothing unless the region follows the hand (region.follow_radius > 0): without it the
 # velocity node's two series are the same
-ONLY_WHILE_FOLLOWING = ("segmentation.follow_fallback", "segmentation.follow_span_s")
+ONLY_WHILE_FOLLOWING = ("region.follow_window", "segmentation.follow_fallback", "segmentation.follow_span_s")
 
 
 def card_front_end(features: dict[str, Any]) -> PipelineConfig:

@@ -152,3 +152,17 @@ def test_a_card_written_before_the_follow_span_reads_as_trained_without_it() -> 
     # one of the two follows: every one of them counts
     assert [d[0] for d in differences(old, every_blob)] == ["region.follow_radius", "segmentation.follow_fallback",
                                                             "segmentation.follow_span_s"]
+
+
+def test_a_card_written_before_the_window_reads_as_trained_without_it() -> None:
+    """region.follow_window came with the models retrained on it: a card without it was trained on whole near
+    blobs, which is a difference today; without following it changes nothing."""
+    today = config_to_dict(PipelineConfig())
+    del today["region"]["follow_window"]
+    old = card_front_end({"front_end": "default", "pipeline": today})
+    window = PipelineConfig().region.follow_window
+    assert window > 0 and old.region.follow_window == 0.0
+    assert differences(old, PipelineConfig()) == [("region.follow_window", 0.0, window)]
+    every_blob = front_end("every-blob")
+    assert differences(every_blob, dataclasses.replace(every_blob, region=dataclasses.replace(
+        every_blob.region, follow_window=0.0))) == []
