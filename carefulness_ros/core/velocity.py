@@ -54,11 +54,11 @@ class RegionConfig:
         "gives those back); in pixels of the flow image (30 at flow.width 320: scale it with the width); 0 keeps "
         "every blob, as the every-blob front end does (README 'The front end')", 0.0, 10000.0)
     follow_window: float = field(
-        60.0, "With follow_radius: of the blobs kept near the followed point, only the pixels within this distance of "
+        0.0, "With follow_radius: of the blobs kept near the followed point, only the pixels within this distance of "
         "it count [px], so a passer-by's blob that reaches near the hand, or joins the arm's, adds nothing from its "
-        "far part, and the point (where the kept pixels move fastest) moves at most this far in one sample; 0 keeps "
-        "the near blobs whole; in pixels of the flow image (scale it with flow.width; README 'The front end')",
-        0.0, 10000.0)
+        "far part, and the point (where the kept pixels move fastest) moves at most this far in one sample; 0 (the "
+        "default) keeps the near blobs whole; in pixels of the flow image (scale it with flow.width); 60 is the "
+        "measured option: retrain with it (README 'The front end')", 0.0, 10000.0)
     follow_timeout_s: float = field(
         3.0, "With follow_radius: after this long with blobs moving only away from the followed point (or a gap "
         "in the stream this long), the point is given up and every blob is kept until the region moves again "

@@ -315,4 +315,3 @@ def test_follow_window_keeps_the_point_from_jumping_along_a_joined_blob() -> Non
         jumps[window] = math.hypot(stage.follow[0] - 59.5, stage.follow[1] - 164.5)
     assert jumps[0.0] > 50.0
     assert jumps[30.0] <= 30.0
-

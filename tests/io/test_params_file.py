@@ -155,14 +155,16 @@ def test_a_card_written_before_the_follow_span_reads_as_trained_without_it() -> 
 
 
 def test_a_card_written_before_the_window_reads_as_trained_without_it() -> None:
-    """region.follow_window came with the models retrained on it: a card without it was trained on whole near
-    blobs, which is a difference today; without following it changes nothing."""
+    """region.follow_window is off by default: a card without it (every card before it) reads as trained with it
+    off, the same as today; a model trained with the window differs from the default, and without following the
+    window changes nothing."""
     today = config_to_dict(PipelineConfig())
     del today["region"]["follow_window"]
     old = card_front_end({"front_end": "default", "pipeline": today})
-    window = PipelineConfig().region.follow_window
-    assert window > 0 and old.region.follow_window == 0.0
-    assert differences(old, PipelineConfig()) == [("region.follow_window", 0.0, window)]
+    assert old.region.follow_window == 0.0 and differences(old, PipelineConfig()) == []
+    windowed = dataclasses.replace(PipelineConfig(), region=dataclasses.replace(PipelineConfig().region,
+                                                                                 follow_window=60.0))
+    assert differences(windowed, PipelineConfig()) == [("region.follow_window", 60.0, 0.0)]
     every_blob = front_end("every-blob")
     assert differences(every_blob, dataclasses.replace(every_blob, region=dataclasses.replace(
-        every_blob.region, follow_window=0.0))) == []
+        every_blob.region, follow_window=60.0))) == []
