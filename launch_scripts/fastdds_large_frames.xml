@@ -2,9 +2,10 @@
 <!--
   Fast DDS participant profile for camera frames larger than 512 kB (e.g. 640x480 bgr8 = 921 kB).
   Fast DDS's default shared-memory segment is 512 kB; a larger message falls back to fragmented UDP,
-  which here cost ~14 ms per reliable message and lost ~30 % of a best-effort 30 fps stream (README,
-  "Cameras with frames over 512 kB"). This profile keeps shared memory (8 MB segment, messages up to
-  4 MB) plus UDPv4 for other hosts. Use it for the process that PUBLISHES the large frames:
+  which here cost ~14 ms per reliable message and lost ~30 % of a best-effort 30 fps stream
+  (docs/benchmarks.md, "Transport"; README, "Run on your camera"). This profile keeps shared memory
+  (8 MB segment, messages up to 4 MB) plus UDPv4 for other hosts. Use it for the process that PUBLISHES
+  the large frames:
 
     FASTRTPS_DEFAULT_PROFILES_FILE=/path/to/fastdds_large_frames.xml <your camera driver>
 -->
