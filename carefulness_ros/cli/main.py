@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from carefulness_ros.cli.args import existing_path, positive_float, positive_int
+from carefulness_ros.cli.args import positive_float, positive_int
 from carefulness_ros.cli.errors import EXIT_FAILURE, UserError
 from carefulness_ros.core.synth.scene import SCENARIOS
 
@@ -52,22 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=positive_int, default=2, help="sessions rendered in parallel (default 2)")
     p.set_defaults(func=_dataset)
 
-    p = sub.add_parser("import-video", help="turn a video file into a rosbag2 of 320x240 frames",
-                       description="Any video OpenCV reads (mp4, mkv, avi) becomes a bag with the video's timing.")
-    p.add_argument("video", type=Path, help="video file to read (anything OpenCV opens)")
-    p.add_argument("out", type=Path, help="bag directory to create")
-    p.add_argument("--fps", type=positive_float, default=None, help="override the video's timestamps")
-    p.add_argument("--annotations", type=existing_path, default=None,
-                   help="CSV start_s,end_s,movement,label (seconds from the first frame) stored in the bag "
-                   "as its ground-truth topic")
-    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage instead of raw Image frames")
-    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
-                   help="rosbag2 storage format (default: %(default)s)")
-    p.set_defaults(func=_import_video)
-
     from carefulness_ros.cli import commands
 
     commands.add_parsers(sub)
+    from carefulness_ros.cli import import_cmd
+
+    import_cmd.add_parsers(sub)
     return parser
 
 
@@ -92,19 +82,6 @@ def _dataset(args: argparse.Namespace) -> int:
         bags = write_dataset(name, args.out / name, seed=args.seed, fps=args.fps, compressed=args.compressed,
                              storage=args.storage, workers=args.workers)
         print(f"{name}: {len(bags)} session bags in {args.out / name}")
-    return 0
-
-
-def _import_video(args: argparse.Namespace) -> int:
-    from carefulness_ros.cli.annotate_cmd import say_unlabelled
-    from carefulness_ros.io.annotations import unlabelled_rows
-    from carefulness_ros.io.video import import_video
-
-    if args.annotations:
-        say_unlabelled("import-video", args.annotations, unlabelled_rows(args.annotations))
-    frames, duration = import_video(args.video, args.out, fps=args.fps, annotations=args.annotations,
-                                    compressed=args.compressed, storage=args.storage)
-    print(f"wrote {args.out}: {frames} frames, {duration:.2f} s")
     return 0
 
 

@@ -330,7 +330,11 @@ def _header(ns: int, frame_id: str) -> Any:
 
 @dataclass
 class BagWriter:
-    """Writes camera frames, camera info and annotations of synthetic or imported sessions."""
+    """Writes camera frames, camera info and annotations of synthetic or imported sessions.
+
+    Frames are BGR (rgb8 in the bag) or 2-D mono (mono8, mono16) of any size; add_camera() adds further image
+    topics, written with camera=<their image topic>.
+    """
 
     path: Path
     image_topic: str = "camera/image_raw"
@@ -340,6 +344,7 @@ class BagWriter:
     jpeg_quality: int = 90
     _writer: Writer | None = field(default=None, init=False)
     _conns: dict[str, Any] = field(default_factory=dict, init=False)
+    _compressed: dict[str, bool] = field(default_factory=dict, init=False)  # extra cameras' image topic -> compressed
 
     def __enter__(self) -> BagWriter:
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
@@ -361,26 +366,73 @@ class BagWriter:
             self._writer.close()
             seal(self.path)
 
+    def add_camera(self, image_topic: str, compressed: bool | None = None) -> str:
+        """Another camera on `image_topic` (<image_topic>/compressed when compressed; default: as the first);
+        returns the topic its frames are written on. Its camera_info topic is added when first written."""
+        assert self._writer is not None
+        if image_topic == self.image_topic or image_topic in self._compressed:
+            raise BagError(f"{self.path}: the camera {image_topic} is written twice; give each camera its own topic")
+        packed = self.compressed if compressed is None else compressed
+        self._compressed[image_topic] = packed
+        topic = f"{image_topic}/compressed" if packed else image_topic
+        self._conns[f"image:{image_topic}"] = self._writer.add_connection(topic, COMPRESSED if packed else IMAGE,
+                                                                          typestore=typestore())
+        return topic
+
+    def _camera(self, camera: str | None) -> tuple[str, bool]:
+        """(connection key suffix, compressed) of the camera an image is written to."""
+        if camera is None or camera == self.image_topic:
+            return "", self.compressed
+        if camera not in self._compressed:
+            raise BagError(f"{self.path}: no camera {camera}; add it with add_camera() first")
+        return f":{camera}", self._compressed[camera]
+
     def _write(self, key: str, ns: int, msg: Any) -> None:
         assert self._writer is not None
         conn = self._conns[key]
         self._writer.write(conn, ns, typestore().serialize_cdr(msg, conn.msgtype))
 
-    def write_frame(self, ns: int, bgr: np.ndarray) -> None:
+    def write_frame(self, ns: int, bgr: np.ndarray, camera: str | None = None) -> None:
+        """A BGR (rgb8 in the bag) or 2-D mono8/mono16 frame, JPEG (PNG for 16 bits) on a compressed topic."""
         import cv2
 
+        suffix, packed = self._camera(camera)
         header = _header(ns, self.frame_id)
-        if self.compressed:
-            _ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-            msg = msgtype(COMPRESSED)(header=header, format="jpeg", data=buf.reshape(-1))
+        if packed:
+            if bgr.dtype == np.uint16:
+                _ok, buf = cv2.imencode(".png", bgr)
+                msg = msgtype(COMPRESSED)(header=header, format="png", data=buf.reshape(-1))
+            else:
+                _ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+                msg = msgtype(COMPRESSED)(header=header, format="jpeg", data=buf.reshape(-1))
+        elif bgr.ndim == 2:
+            h, w = bgr.shape
+            wide = bgr.dtype == np.uint16
+            pixels = np.ascontiguousarray(bgr, "<u2" if wide else np.uint8)
+            msg = msgtype(IMAGE)(header=header, height=h, width=w, encoding="mono16" if wide else "mono8",
+                                 is_bigendian=0, step=w * (2 if wide else 1), data=pixels.view(np.uint8).reshape(-1))
         else:
             rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
             h, w = rgb.shape[:2]
             msg = msgtype(IMAGE)(header=header, height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
                                  data=rgb.reshape(-1))
-        self._write("image", ns, msg)
+        self._write("image" + suffix, ns, msg)
 
-    def write_camera_info(self, ns: int, width: int, height: int, k: list[float]) -> None:
+    def write_compressed(self, ns: int, data: bytes, fmt: str, camera: str | None = None) -> None:
+        """An already encoded frame ('jpeg' or 'png' bytes) as it is, on a compressed camera topic."""
+        suffix, packed = self._camera(camera)
+        if not packed:
+            raise BagError(f"{self.path}: {camera or self.image_topic} carries raw Image frames, not {fmt} bytes")
+        msg = msgtype(COMPRESSED)(header=_header(ns, self.frame_id), format=fmt,
+                                  data=np.frombuffer(data, np.uint8))
+        self._write("image" + suffix, ns, msg)
+
+    def write_camera_info(self, ns: int, width: int, height: int, k: list[float], camera: str | None = None) -> None:
+        suffix, _ = self._camera(camera)
+        if f"info{suffix}" not in self._conns:
+            assert self._writer is not None and camera is not None
+            self._conns[f"info{suffix}"] = self._writer.add_connection(
+                camera.rsplit("/", 1)[0] + "/camera_info", CAMERA_INFO, typestore=typestore())
         info = msgtype(CAMERA_INFO)
         roi = msgtype("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0,
                                                           do_rectify=False)
@@ -388,7 +440,7 @@ class BagWriter:
                    d=np.zeros(5), k=np.asarray(k, float), r=np.eye(3).reshape(-1),
                    p=np.array([k[0], 0, k[2], 0, 0, k[4], k[5], 0, 0, 0, 1, 0], float), binning_x=0,
                    binning_y=0, roi=roi)
-        self._write("info", ns, msg)
+        self._write(f"info{suffix}", ns, msg)
 
     def write_annotation(self, a: Annotation) -> None:
         msg = msgtype(ANNOTATION)(header=_header(a.end_ns, self.frame_id), start=_time(a.start_ns),

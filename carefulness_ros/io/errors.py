@@ -19,5 +19,17 @@ class AnnotationError(IoError, ValueError):
     """An annotation file is malformed."""
 
 
-class VideoError(IoError):
+class ImporterError(IoError):
+    """A recording cannot be imported (missing or malformed input, an output that is already there)."""
+
+
+class YarpDumpError(ImporterError, ValueError):
+    """A yarpdatadumper folder is missing its log, or a log line is malformed."""
+
+
+class VideoError(ImporterError):
     """A video cannot be read."""
+
+
+class WorkbookError(ImporterError, ValueError):
+    """The dataset's trial workbook cannot be read (missing sheet, column or value)."""
