@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from carefulness_ros.cli.args import existing_path, positive_float, positive_int
+from carefulness_ros.cli.args import add_list_option, existing_path, positive_float, positive_int
 
 FRAMES_NATIVE = ("frames as stored: JPEG and PNG files go into CompressedImage messages unchanged, PPM, PGM "
                  "and BMP files into raw Image messages (rgb8, mono8 or mono16) at their native size")
@@ -133,8 +133,7 @@ def _dataset_parser(sub: Any) -> None:
     p.add_argument("--trials", type=Path, default=None, metavar="FILE.xlsx",
                    help="the trial workbook (sheet 'Trial description': Trial Number, Carefulness C/NC, ...) that "
                    "labels the transports (default: none; the CSVs then hold unlabelled draft rows)")
-    p.add_argument("--participants", nargs="+", default=None, metavar="NAME",
-                   help="only these participant folders (default: all)")
+    add_list_option(p, "--participants", metavar="NAME", help="only these participant folders", default="all")
     p.add_argument("--skip-familiarization", action="store_true",
                    help="leave out trials 1-16, the familiarization block (default: import them)")
     p.add_argument("--rx-time", action="store_true",

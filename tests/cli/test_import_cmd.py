@@ -100,4 +100,6 @@ def test_import_dataset_reads_the_layout_and_workbook_before_writing(tmp_path: P
     assert "has no cam_3 (it has cam_0); choose a camera with --camera" in err
     err = _one_line_failure(cli("import-dataset", str(root), str(out), "--trials", str(tmp_path / "trials.xlsx")))
     assert "no such workbook" in err
+    err = _one_line_failure(cli("import-dataset", str(root), str(out), "--participants", "P01,P09"))
+    assert "has no participant P09 (participants: P01)" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["root"]
