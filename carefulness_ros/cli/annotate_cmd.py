@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from carefulness_ros.cli.args import positive_int
-from carefulness_ros.cli.errors import UserError
+from carefulness_ros.cli.errors import UsageError, UserError
+from carefulness_ros.cli.front_end_args import add_front_end_arguments, resolve
 
 
 def add_parser(sub: Any) -> None:
@@ -18,14 +19,18 @@ def add_parser(sub: Any) -> None:
         description="Runs the feature stages (the live nodes' code) over the bag and writes one row per detected "
         "movement (start_s,end_s,movement,label; movement 'transport', label empty; seconds from the first camera "
         "frame), a PNG contact sheet per movement (frames across it, V(t) beneath) in NAME_sheets/ and an index "
-        "NAME.html linking them, beside NAME.csv. Label the rows by looking, then give the CSV to evaluate or "
-        "train with --annotations; rows left unlabelled are skipped.")
+        "NAME.html linking them, beside NAME.csv (OUT_CSV). Label the rows by looking, then give the CSV to evaluate "
+        "or train with --annotations; rows left unlabelled are skipped.")
     p.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or file) to draft annotations for")
-    p.add_argument("--out", type=Path, required=True, metavar="CSV", help="draft CSV to write, e.g. draft.csv")
+    # SUPPRESS (and no type=, which would convert it): an absent positional leaves `out` to the deprecated --out
+    p.add_argument("out", nargs="?", default=argparse.SUPPRESS, metavar="OUT_CSV",
+                   help="draft CSV to write, e.g. labels/s1.csv (required)")
+    p.add_argument("--out", type=Path, default=None, metavar="CSV", help="deprecated: give OUT_CSV after BAG")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default="farneback",
-                   help="optical flow the movements are detected with (default: %(default)s)")
-    p.add_argument("--frames", type=positive_int, default=5, help="frames on each contact sheet (default 5)")
+    add_front_end_arguments(p, "the front end (--front-end's)", "the movements are detected with (default: "
+                            "default; draft with the front end your model was trained on)")
+    p.add_argument("--frames", type=positive_int, default=5,
+                   help="frames on each contact sheet (default: %(default)s)")
     p.add_argument("--force", action="store_true",
                    help="overwrite an existing CSV (labels already typed into it are lost)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
@@ -33,16 +38,18 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from carefulness_ros.core.flow import FlowConfig
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
     from carefulness_ros.eval.annotate import draft_annotations
 
+    if args.out is None:
+        raise UsageError("give the draft CSV to write after the bag: carefulness annotate BAG OUT_CSV")
+    args.out = Path(args.out)
     if args.out.suffix.lower() != ".csv":
-        raise UserError(f"--out {args.out}: give a file name ending in .csv")
+        raise UsageError(f"{args.out}: give a file name ending in .csv")
     if args.out.exists() and not args.force:
-        raise UserError(f"{args.out} already exists (labels typed into it would be lost); choose another --out "
+        raise UserError(f"{args.out} already exists (labels typed into it would be lost); choose another OUT_CSV "
                         "or pass --force")
-    config = PipelineConfig(flow=FlowConfig(method=args.flow_method))
+    config = resolve(args, FrontEndConfig())
     draft = draft_annotations(args.bag, args.out, config, args.image_topic, args.frames,
                               use_cache=not args.no_cache)
     if draft.features.report.partial:

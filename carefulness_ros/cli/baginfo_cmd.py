@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from carefulness_ros.cli.output import add_json_option, write_json
 
 
 def add_parser(sub: Any) -> None:
@@ -16,7 +17,7 @@ def add_parser(sub: Any) -> None:
         "(cut off, bytes overwritten, unreadable metadata.yaml) is read record by record: the damage line says "
         "how many messages were recovered, which were lost and where. Exit status 1 when damage was found.")
     p.add_argument("bag", type=Path, metavar="BAG", help="a rosbag2 directory, or a single .mcap or .db3 file")
-    p.add_argument("--json", action="store_true", help="print the information as JSON instead of text")
+    add_json_option(p, "information", "the text")
     p.set_defaults(func=run_bag_info)
 
 
@@ -27,5 +28,8 @@ def run_bag_info(args: argparse.Namespace) -> int:
 
     with tqdm(desc="bag-info", unit=" msgs", disable=None, file=sys.stderr, leave=False) as bar:
         info = bag_info(args.bag, on_message=bar.update)
-    print(json.dumps(info.as_dict(), indent=2) if args.json else format_info(info))
+    if args.json is None or str(args.json) != "-":
+        print(format_info(info))
+    if args.json is not None and (wrote := write_json(args.json, info.as_dict())):
+        print(wrote)
     return 1 if info.damage else 0

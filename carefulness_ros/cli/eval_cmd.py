@@ -3,98 +3,101 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import signal
 import sys
 import threading
 from pathlib import Path
 from typing import Any
 
-from carefulness_ros.cli.front_end_args import add_params_argument
+from carefulness_ros.cli.args import (
+    add_list_option,
+    add_path_list_option,
+    positive_float,
+    positive_int,
+    refuse_csv_inputs,
+)
+from carefulness_ros.cli.front_end_args import add_front_end_arguments
+from carefulness_ros.cli.output import add_json_option, write_json
+
+RECORDED_TOPICS = ("carefulness/velocity", "carefulness/segments", "carefulness/labels", "carefulness/early_labels",
+                   "ground_truth/movements")
 
 
 def add_parsers(sub: Any) -> None:
-    from carefulness_ros.core.pipeline import FRONT_ENDS
-
     p = sub.add_parser(
         "evaluate", help="labels and the paper's metrics on bags (offline, or through the live graph)",
         description="By default runs the stage code directly on the bags' frames (no DDS, deterministic, "
         "parallel); --through-ros replays each bag through the live node graph. Ground truth comes from the "
-        "bag's MovementAnnotation topic or --annotations CSV files (start_s,end_s,movement,label).")
+        "bag's MovementAnnotation topic or --annotations CSV files (start_s,end_s,movement,label). Exit status 1 "
+        "when a bag could not be read or was read only in part (the results say \"partial\": true), 130 on "
+        "Ctrl-C (after printing what was computed).")
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bags, or directories holding bags")
-    p.add_argument("--annotations", nargs="+", type=Path, default=None, metavar="CSV", help="one CSV per bag")
+    add_path_list_option(p, "--annotations", metavar="CSV", help="a start_s,end_s,movement,label CSV per bag, in "
+                         "the bags' order", default="the bag's annotation topic")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")
     p.add_argument("--model", type=Path, default=None,
                    help="model path prefix (default: the shipped model for --flow-method)")
-    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
-    p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write a Markdown report with figures")
-    p.add_argument("--workers", type=int, default=2, help="processes for the offline run (default 2)")
+    add_json_option(p, "results")
+    p.add_argument("--report", type=Path, default=None, metavar="DIR",
+                   help="write a Markdown report with figures into DIR (default: no report)")
+    p.add_argument("--workers", type=positive_int, default=2,
+                   help="processes for the offline run (default: %(default)s)")
     p.add_argument("--through-ros", action="store_true", help="replay through the multi-process node graph")
-    p.add_argument("--rate", type=float, default=1.0, help="replay rate for --through-ros (default 1)")
-    p.add_argument("--front-end", choices=FRONT_ENDS, default=None,
-                   help="named front-end configuration to start from (default: the whole configuration the model "
-                   "was trained on, from its card); --params overrides it; offline only, --through-ros runs the "
-                   "nodes with their own parameters")
-    add_params_argument(p, "override the front end (the model's, or --front-end's); with --through-ros the file "
-                        "goes to the nodes, as with 'run'")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
-                   help="optical flow to compute (default: the model's, or the --params file's); it also picks the "
-                   "shipped model when --model is not given")
+    p.add_argument("--rate", type=positive_float, default=1.0,
+                   help="replay rate for --through-ros (default: %(default)s)")
+    add_front_end_arguments(p, "the front end (the model's, or --front-end's); with --through-ros the file goes to "
+                            "the nodes, as with 'run'", "to start from instead of the one the model was trained on "
+                            "(default: the model's, from its card); offline only")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
     p.set_defaults(func=run_evaluate)
 
-    p = sub.add_parser("replay", help="publish a bag's messages on their topics (like ros2 bag play)")
-    p.add_argument("bag", type=Path, help="bag directory (or file) to play")
-    p.add_argument("--rate", type=float, default=1.0, help="playback speed, 2 = twice as fast (default 1)")
+    p = sub.add_parser(
+        "replay", help="publish a bag's messages on their topics (like ros2 bag play)",
+        description="Publishes the bag's messages on their topics with the bag's timing (scaled by --rate); camera "
+        "topics best effort, the others reliable. A damaged bag is played as far as it can be "
+        "read; the summary says what was lost and the exit status is 1.")
+    p.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or file) to play")
+    p.add_argument("--rate", type=positive_float, default=1.0,
+                   help="playback speed, 2 = twice as fast (default: %(default)s)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
-    p.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    add_list_option(p, "--topics", metavar="TOPIC", help="only these topics", default="every topic of the bag")
     p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
-    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                   help="publish FROM on TO; repeat the option for more (default: none)")
     p.set_defaults(func=run_replay)
 
-    p = sub.add_parser("record", help="record the pipeline's topics into an MCAP bag (for Foxglove or re-evaluation)")
-    p.add_argument("out", type=Path, help="bag directory to create")
-    topics = ["carefulness/velocity", "carefulness/segments", "carefulness/labels", "carefulness/early_labels",
-              "ground_truth/movements"]
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", default=topics,
-                   help=f"topics to record, relative ones in the current namespace (default: {' '.join(topics)})")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p = sub.add_parser(
+        "record", help="record the pipeline's topics into an MCAP bag (for Foxglove or re-evaluation)",
+        description="Subscribes to the topics and writes every message into a new MCAP bag at OUT, until "
+        "Ctrl-C or --duration; the bag can be opened in Foxglove, replayed, or evaluated.")
+    p.add_argument("out", type=Path, metavar="OUT", help="bag directory to create")
+    add_list_option(p, "--topics", metavar="TOPIC", help="topics to record, relative ones in the current namespace",
+                    default=",".join(RECORDED_TOPICS))
+    p.add_argument("--duration", type=positive_float, default=None,
+                   help="stop after this many seconds (default: record until Ctrl-C)")
     p.set_defaults(func=run_record)
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.cli.front_end_args import read_params, warn_if_different, with_flow_method
-    from carefulness_ros.core.pipeline import PipelineConfig, front_end
-    from carefulness_ros.eval.offline import BagOutcome, evaluate_offline, provisional_json
-    from carefulness_ros.eval.results import build_results, score_bag
+    from carefulness_ros.cli.front_end_args import resolve, warn_if_different
+    from carefulness_ros.core.front_end import FrontEndConfig
+    from carefulness_ros.eval.evaluate import BagRunner, evaluate_bags
+    from carefulness_ros.eval.offline import BagOutcome
     from carefulness_ros.eval.table import format_table
-    from carefulness_ros.io.errors import BagError
     from carefulness_ros.io.extract import find_bags
-    from carefulness_ros.io.params_file import config_to_dict
 
-    if args.workers < 1:
-        raise UserError("--workers must be at least 1")
-    if not args.rate > 0:
-        raise UserError("--rate must be positive")
+    refuse_csv_inputs(args.bags)
     bags = find_bags(args.bags)
     if args.annotations and len(args.annotations) != len(bags):
         raise UserError(f"{len(args.annotations)} annotation files for {len(bags)} bags; give one per bag")
     for a in args.annotations or []:
         if not a.is_file():
             raise UserError(f"--annotations {a}: no such file")
+    if args.through_ros and args.front_end not in (None, "default"):
+        raise UserError("--through-ros runs the nodes with their own parameters (the default front end); evaluate "
+                        f"--front-end {args.front_end} offline, or give the nodes a --params file")
     report_unlabelled("evaluate", args.annotations, bags)
     import torch
 
@@ -103,71 +106,43 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     # the file's flow method picks the shipped model as --flow-method does
-    method = args.flow_method or (read_params(args.params, PipelineConfig()).flow.method if args.params else None)
-    model = model_for(method, args.model)
+    model = model_for(resolve(args, FrontEndConfig()).flow.method, args.model)
     classifier = CarefulnessClassifier(model)
     trained_on = classifier.model.front_end_config
-    if args.through_ros and args.front_end not in (None, "default"):
-        raise UserError("--through-ros runs the nodes with their own parameters (the default front end); evaluate "
-                        f"--front-end {args.front_end} offline, or give the nodes a --params file")
     # offline: the model's configuration (or the named one), then the file; through ROS: the nodes' defaults, then
     # the file, as 'run' gives it to them
-    if args.through_ros:
-        base = PipelineConfig()
-    else:
-        base = front_end(args.front_end, trained_on.flow.method) if args.front_end else trained_on
-    config = with_flow_method(read_params(args.params, base, "" if args.through_ros else None), args.flow_method)
+    config = resolve(args, FrontEndConfig() if args.through_ros else trained_on, "" if args.through_ros else None)
     warn_if_different("evaluate", classifier.name, trained_on, config)
-    interrupted = False
-    outcomes: list[BagOutcome] = []
-    try:
-        if args.through_ros:
-            from carefulness_ros.eval.throughros import evaluate_through_ros
+    run_bag: BagRunner | None = None
+    if args.through_ros:  # eval does not import ros: the live graph's runner is handed to it
+        from carefulness_ros.ros.throughros import evaluate_through_ros
 
-            for i, bag in enumerate(bags):
-                try:
-                    outcomes.append(evaluate_through_ros(bag, model, args.image_topic,
-                                                         args.annotations[i] if args.annotations else None,
-                                                         args.rate, flow_method=args.flow_method,
-                                                         params_file=args.params))
-                except BagError as err:
-                    outcomes.append(BagOutcome(bag, error=str(err), partial=True))
-        else:
-            outcomes = evaluate_offline(bags, classifier, config, args.image_topic, args.annotations, args.workers)
-    except KeyboardInterrupt as stop:
-        interrupted = True
-        outcomes = list(getattr(stop, "partial", outcomes))
+        def through_ros(bag: Path, csv: Path | None) -> BagOutcome:
+            return evaluate_through_ros(bag, model, args.image_topic, csv, args.rate, flow_method=args.flow_method,
+                                        params_file=args.params)
+
+        run_bag = through_ros
+    run = evaluate_bags(bags, classifier, config, args.image_topic, args.annotations, args.workers, run_bag,
+                        args.params)
+    if run.interrupted:
         print("carefulness evaluate: interrupted; reporting what was computed so far", file=sys.stderr)
-    done = [o for o in outcomes if not o.error]
-    annotated = any(o.annotations for o in done)
-    per_bag = [score_bag(o.segments, o.annotations, o.origin_ns) for o in done]
-    results = build_results(per_bag, annotated)
-    results["provisional"] = provisional_json(done)  # what carefulness/early_labels carries (issue 17)
-    results["model"] = {"name": classifier.name, "sha256": classifier.model.sha256}
-    results["front_end"] = {"config": config_to_dict(config), "params_file": str(args.params) if args.params else None}
-    results["mode"] = "through-ros" if args.through_ros else "offline"
-    results["bags"] = [{"path": str(o.path), "error": o.error or None, "read": o.summary or None,
-                        "partial": o.partial} for o in outcomes]
-    results["partial"] = interrupted or any(o.partial for o in outcomes) or len(outcomes) < len(bags)
-    for o in outcomes:
+    for o in run.outcomes:
         if o.error:
             print(f"carefulness evaluate: {o.error}", file=sys.stderr)
         elif o.partial:
             print(f"carefulness evaluate: partly read: {o.summary}", file=sys.stderr)
         elif o.notes:
             print(f"carefulness evaluate: {o.path}: {'; '.join(o.notes)}", file=sys.stderr)
-    print(format_table(results))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(_finite(results), indent=2) + "\n")
-        print(f"wrote {args.json}" + (" (partial)" if results["partial"] else ""))
+    print(format_table(run.results))
+    if args.json and (wrote := write_json(args.json, run.results)):
+        print(wrote + (" (partial)" if run.incomplete else ""))
     if args.report:
         from carefulness_ros.eval.report import write_report
 
-        print(f"wrote {write_report(results, done, args.report)}")
-    if interrupted:
+        print(f"wrote {write_report(run.results, run.done, args.report)}")
+    if run.interrupted:
         return 130
-    return 1 if any(o.error for o in outcomes) or any(o.partial for o in outcomes) else 0
+    return 1 if run.incomplete else 0
 
 
 def _spin_until(node: Any, executor: Any, done: Any, duration: float | None) -> None:
@@ -195,8 +170,6 @@ def run_replay(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ros.replay import BagPlayer
 
-    if not args.rate > 0:
-        raise UserError("--rate must be positive")
     remap = {}
     for item in args.remap:
         if ":=" not in item:
@@ -230,15 +203,16 @@ def run_record(args: argparse.Namespace) -> int:
 
     from carefulness_ros.ros.replay import Recorder
 
+    topics = args.topics or list(RECORDED_TOPICS)
     rclpy.init(args=["record"])
     try:
-        recorder = Recorder(args.out, args.topics)
+        recorder = Recorder(args.out, topics)
     except Exception:
         rclpy.try_shutdown()
         raise
     executor = SingleThreadedExecutor()
     executor.add_node(recorder)
-    print(f"recording {', '.join(args.topics)} into {args.out} (Ctrl-C to stop)", flush=True)
+    print(f"recording {', '.join(topics)} into {args.out} (Ctrl-C to stop)", flush=True)
     try:
         _spin_until(recorder, executor, None, args.duration)
     finally:

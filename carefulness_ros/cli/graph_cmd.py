@@ -8,20 +8,22 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from carefulness_ros.core.synth.scene import SCENARIOS
+from carefulness_ros.cli.args import positive_float
+from carefulness_ros.cli.front_end_args import add_front_end_arguments
+from carefulness_ros.synth.scene import SCENARIOS
 
 
 def _graph_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="ROS 2 parameter file given to every node (node: ros__parameters: ..., /** for all); checked "
-                   "first (exit 2 on a parameter the nodes would refuse), and its front end compared with the "
-                   "model's; --flow-method overrides its flow.method")
-    p.add_argument("--namespace", default="", help="namespace of all nodes and topics, e.g. /robot1")
-    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO", help="extra topic remapping")
+    add_front_end_arguments(p, "the nodes' defaults (or --front-end's); the file is given to every node, checked "
+                            "first, and its front end compared with the model's",
+                            "the nodes run (default: default, the nodes' own parameter defaults)")
+    p.add_argument("--namespace", default="", help="namespace of all nodes and topics, e.g. /robot1 (default: the "
+                   "root namespace)")
+    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                   help="extra topic remapping; repeat the option for more (default: none)")
     p.add_argument("--single-process", action="store_true", help="compose all nodes in one process")
     p.add_argument("--model", type=Path, default=None,
                    help="model path prefix (default: the shipped model for the flow method)")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None, help="optical-flow method")
 
 
 def add_parsers(sub: Any) -> None:
@@ -29,38 +31,44 @@ def add_parsers(sub: Any) -> None:
                        description="Start optical_flow, velocity, segmentation and classifier as separate "
                        "processes (restarted if they die); labels appear on carefulness/labels.")
     p.add_argument("--image-topic", default="camera/image_raw", help="camera topic (sensor_msgs/Image; its "
-                   "/compressed sibling is used too unless --image-transport says otherwise)")
+                   "/compressed sibling is used too unless --image-transport says otherwise) (default: %(default)s)")
     p.add_argument("--image-transport", choices=("auto", "raw", "compressed"), default="auto",
-                   help="raw Image, CompressedImage (give the .../compressed topic), or both (default)")
+                   help="raw Image, CompressedImage (give the .../compressed topic), or auto: both "
+                   "(default: %(default)s)")
     p.add_argument("--source", choices=("none", "synthetic", "bag"), default="none",
                    help="also start a camera_source node (default: none, use your camera)")
     p.add_argument("--bag", type=Path, default=None, help="bag for --source bag")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--duration", type=positive_float, default=None,
+                   help="stop after this many seconds (default: run until Ctrl-C)")
     _graph_arguments(p)
     p.set_defaults(func=run_live)
 
     p = sub.add_parser("demo", help="the synthetic iCub-eye stream through the whole graph, labels vs truth",
                        description="Starts camera_source (synthetic) and the pipeline as separate processes, "
                        "prints every label beside the ground truth, then a summary.")
-    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+    p.add_argument("--duration", type=positive_float, default=None, help="seconds to run (default: until Ctrl-C)")
     p.add_argument("--scenario", choices=SCENARIOS, default="shelves",
                    help="the paper's set-up the synthetic camera shows (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the synthetic subjects (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the synthetic subjects (default: %(default)s)")
     _graph_arguments(p)
     p.set_defaults(func=run_demo)
 
-    p = sub.add_parser("echo", help="print labels as they arrive (time, C/NC, probability, duration, latency; "
-                       "provisional ones while the movement is under way, and cancellations)")
-    p.add_argument("--namespace", default="", help="namespace of the graph")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p = sub.add_parser("echo", help="print labels as they arrive: final, provisional and cancelled ones",
+                       description="Subscribes to carefulness/labels and carefulness/early_labels and prints one "
+                       "line per label: its time, C or NC, p_careful, the movement's duration and the latency; "
+                       "provisional labels while a movement is under way, and cancelled series.")
+    p.add_argument("--namespace", default="", help="namespace of the graph (default: the root namespace)")
+    p.add_argument("--duration", type=positive_float, default=None,
+                   help="stop after this many seconds (default: run until Ctrl-C)")
     p.set_defaults(func=run_echo)
 
 
 def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: list[tuple[str, str]],
              node_params: dict[str, list[tuple[str, str]]]) -> Any:
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.cli.front_end_args import read_params, with_flow_method
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.cli.front_end_args import resolve
+    from carefulness_ros.core.front_end import FrontEndConfig
+    from carefulness_ros.core.front_end import node_parameters as front_end_parameters
     from carefulness_ros.io.params_file import node_parameters
     from carefulness_ros.ml.shipped import DEFAULT_MODEL, model_for
     from carefulness_ros.ros.launcher import GraphOptions
@@ -74,7 +82,10 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
     ns = args.namespace
     if ns and not ns.startswith("/"):
         ns = "/" + ns
-    config = with_flow_method(read_params(args.params, PipelineConfig(), ns), args.flow_method)
+    config = resolve(args, FrontEndConfig(), ns)
+    if args.front_end not in (None, "default"):  # the nodes start from their defaults: -p gives them the rest
+        for node, items in front_end_parameters(config).items():
+            node_params.setdefault(node, []).extend(items)
     from_file = node_parameters(args.params, ns) if args.params else {}
     model = args.model
     if model is None and "model" in from_file.get("classifier", {}):
@@ -96,12 +107,12 @@ def _compare_with_model(command: str, model: Path, config: Any) -> None:
     import json
 
     from carefulness_ros.cli.front_end_args import warn_if_different
-    from carefulness_ros.io.params_file import card_front_end
+    from carefulness_ros.core.front_end import from_record
 
     card = model.with_suffix("") if model.suffix in (".safetensors", ".json") else model
     try:
         features = json.loads(card.with_name(card.name + ".json").read_text()).get("features", {})
-        trained_on = card_front_end(features)
+        trained_on = from_record(features)
     except (OSError, ValueError, AttributeError, TypeError):
         return
     warn_if_different(command, card.name, trained_on, config)

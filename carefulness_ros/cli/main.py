@@ -5,65 +5,95 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from carefulness_ros.cli.args import positive_float, positive_int
 from carefulness_ros.cli.errors import EXIT_FAILURE, UserError
-from carefulness_ros.core.synth.scene import SCENARIOS
+from carefulness_ros.synth.scene import SCENARIOS
+
+# The default `dataset` output, measured: the first training session (195 s of 30 Hz 320x240 video, MCAP) is 94 MB
+# with JPEG frames and 1.35 GB raw; the 28 training sessions last 5834 s: 2.8 GB, or 40 GB raw
+DATASET_SIZE = "about 3 GB (JPEG frames; --raw: about 40 GB)"
+
+RULES = """conventions of every command:
+  outputs      a command that turns one input into one output takes both as
+               positionals: synth OUT, dataset OUT, import-* IN OUT, record OUT,
+               annotate BAG OUT_CSV; one that reads many inputs takes its output
+               as -o/--out: train BAG... -o MODEL, learning-curve BAG... -o FILE
+  --json FILE  writes the command's results as JSON to FILE ('-': stdout)
+  lists        one value per occurrence, repeated for more (--annotations a.csv
+               --annotations b.csv); names and numbers also comma-separated
+               (--topics a,b)
+  front end    --front-end NAME, --params FILE and --flow-method wherever the
+               front end runs"""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="carefulness",
-        description="Online recognition of human carefulness from a robot's camera (ROS 2 Jazzy).",
-        epilog="Run 'carefulness COMMAND --help' for the options of a command.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+        prog="carefulness", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Online recognition of human carefulness from a robot's camera (ROS 2 Jazzy).")
+    sub = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("synth", help="write a synthetic iCub-eye session bag (+ annotation CSV)",
-                       description="Render synthetic paper-protocol sessions of N new subjects into one rosbag2.")
-    p.add_argument("out", type=Path, help="bag directory to create")
+                       description="Render synthetic paper-protocol sessions of N new subjects into one rosbag2, "
+                       "with the annotation CSV OUT.csv and the hand's true image track OUT.truth.csv beside it.")
+    p.add_argument("out", type=Path, metavar="OUT", help="bag directory to create")
     p.add_argument("--scenario", choices=SCENARIOS, default="shelves",
                    help="the paper's set-up to render (default: %(default)s)")
-    p.add_argument("--subjects", type=positive_int, default=1, help="number of subjects, one session each")
-    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default 0)")
+    p.add_argument("--subjects", type=positive_int, default=1,
+                   help="number of subjects, one session each (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default: %(default)s)")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="rosbag2 storage format (default: %(default)s)")
-    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage on <topic>/compressed")
-    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
+    p.add_argument("--compressed", action="store_true",
+                   help="JPEG CompressedImage on <topic>/compressed (default: raw Image frames)")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default: %(default)s)")
     p.add_argument("--trials", type=positive_int, default=None,
                    help="only the first N trials of each session (default: the full protocol)")
     p.set_defaults(func=_synth)
 
     p = sub.add_parser("dataset", help="write the paper-like training and evaluation datasets",
                        description="Training set (14 subjects, 2 Shelves sessions each) and evaluation groups "
-                       "G1 (5 subjects: Shelves, Simple Table) and G2 (6: Shelves, Advanced Table); one bag a session.")
-    p.add_argument("out", type=Path, help="directory to write into (created)")
+                       "G1 (5 subjects: Shelves, Simple Table) and G2 (6: Shelves, Advanced Table); one bag a session, "
+                       f"in OUT/NAME/. The default, --which train, is {DATASET_SIZE}. Sessions already written are "
+                       "kept, so an interrupted run continues where it stopped.")
+    p.add_argument("out", type=Path, metavar="OUT", help="directory to write into (created)")
     p.add_argument("--which", choices=("train", "g1", "g2", "eval", "all", "vtune", "variation", "flat", "still"),
-                   default="all", help="which dataset to write; eval is g1 and g2, all is train, g1 and g2; vtune "
+                   default="train", help="which dataset to write; eval is g1 and g2, all is train, g1 and g2; vtune "
                    "(training subjects, for choosing defaults), variation (held out) and still (held out, nobody "
-                   "moving) vary camera, room and person as core/synth/variation.py lists; flat (held out) is drawn "
+                   "moving) vary camera, room and person as synth/variation.py lists; flat (held out) is drawn "
                    "by the independent flat 2D renderer (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default 0)")
-    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default 30)")
-    p.add_argument("--compressed", action="store_true", help="JPEG CompressedImage instead of raw Image frames")
+    p.add_argument("--seed", type=int, default=0, help="random seed of subjects and scenes (default: %(default)s)")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="camera rate [Hz] (default: %(default)s)")
+    frames = p.add_mutually_exclusive_group()
+    frames.add_argument("--raw", dest="compressed", action="store_false", default=True,
+                        help="raw Image frames, 14 times the size (default: JPEG CompressedImage frames)")
+    frames.add_argument("--compressed", dest="compressed", action="store_true",
+                        help="deprecated: JPEG frames are the default")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="rosbag2 storage format (default: %(default)s)")
-    p.add_argument("--workers", type=positive_int, default=2, help="sessions rendered in parallel (default 2)")
+    p.add_argument("--workers", type=positive_int, default=2,
+                   help="sessions rendered in parallel (default: %(default)s)")
     p.set_defaults(func=_dataset)
 
     from carefulness_ros.cli import commands
 
     commands.add_parsers(sub)
-    from carefulness_ros.cli import import_cmd
-
-    import_cmd.add_parsers(sub)
+    research = [(name, p.get_default("research_summary")) for name, p in sub.choices.items()
+                if p.get_default("research_summary")]
+    width = max(len(name) for name, _ in research) + 4
+    listing = [textwrap.fill(summary, 79, initial_indent=f"  {name:<{width - 2}}", subsequent_indent=" " * width)
+               for name, summary in research]
+    parser.epilog = "\n".join(["research and benchmark tools:", *listing, "", RULES, "",
+                                "Run 'carefulness COMMAND --help' for the options of a command."])
     return parser
 
 
 def _synth(args: argparse.Namespace) -> int:
-    from carefulness_ros.core.synth.session import scenario_sessions
     from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+    from carefulness_ros.synth.session import scenario_sessions
 
     specs = scenario_sessions(args.scenario, args.subjects, args.seed, args.trials)
     ann = write_sessions(specs, args.out, WriteOptions(fps=args.fps, compressed=args.compressed,
@@ -87,7 +117,12 @@ def _dataset(args: argparse.Namespace) -> int:
 
 def run(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # what parse_args says, and for a CSV the shell spread after --annotations, how to give it
+        hint = any(e.lower().endswith(".csv") for e in extra)
+        parser.error(f"unrecognized arguments: {' '.join(extra)}" + (
+            "; give each annotation file with its own --annotations (--annotations a.csv --annotations b.csv)"
+            if hint else ""))
     func: Callable[[argparse.Namespace], int] = args.func
     from carefulness_ros.core.errors import CoreError
     from carefulness_ros.io.errors import IoError

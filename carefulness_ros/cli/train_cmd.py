@@ -9,120 +9,94 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from carefulness_ros.cli.front_end_args import add_params_argument
-from carefulness_ros.io.extract import extract_many, find_bags
+from carefulness_ros.cli.args import (
+    add_list_option,
+    add_path_list_option,
+    add_research_parser,
+    positive_int,
+    refuse_csv_inputs,
+)
+from carefulness_ros.cli.front_end_args import add_front_end_arguments
+from carefulness_ros.cli.output import add_json_option, write_json
+from carefulness_ros.ml.inputs import INPUTS
+from carefulness_ros.ml.recipe import CALIBRATIONS, MAX_MEMBERS, SHIPPED_MODEL, SHIPPED_RECIPE
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
     from carefulness_ros.io.extract import BagFeatures
     from carefulness_ros.ml.store import LoadedModel
     from carefulness_ros.ml.train import MatchStats, Sample
 
-# Measured on 9 synthetic Shelves subjects (5 train, 1 validation, 3 held out, 10 seeds): held-out transport
-# accuracy 82.2% without the reaching/returning examples, 84.6% with them at weight 1, 86.2% at weight 0.5;
-# other movements labelled NC 97.2% -> 100%.
-OTHERS_AS_NC = True
-OTHER_WEIGHT = 0.5
-# With --prefix-augment (same data, 5 seeds): final-label accuracy 86.2% -> 84.6% at prefix weight 0.5
-# (83.1% at 1), accuracy with half of each movement seen 50.0% -> 71.7%.
-PREFIX_WEIGHT = 0.5
-# --stretch-augment, measured on the training subjects (3 members, V+elapsed+path, prefix augmentation, subject
-# splits of seeds 0 / 2 / 3) and a tuning Advanced Table set of 6 new subjects (synth seed 41, not G2's):
-# held-out accuracy 80.7 / 82.4 / 80.8 % at 1 (off) / 1.3 / 1.6; on the Advanced Table set accuracy 57.7 / 71.2 /
-# 75.7 %, F1 (NC) 34 / 64 / 73 %. Off by default, like --prefix-augment, so earlier recipes reproduce.
-STRETCH_AUGMENT = 1.0
-CALIBRATIONS = ("none", "validation", "crossfit")  # ml.train.CALIBRATIONS, without importing torch here
-# Measured on the 14 paper training subjects, 5 seeds (each holds out 3 subjects; 959 held-out transports pooled,
-# each seed's model with its own calibration): ECE (10 bins) 0.049 without a temperature, 0.051 with T fitted on
-# the one validation subject, 0.036 cross-fitted over 5 folds (a perfectly calibrated p_careful scores 0.028 on
-# that many); accuracy unchanged (T never changes a label). The learning curve keeps the validation fit: its many
-# runs would cost K extra trainings each.
-CALIBRATION = "crossfit"
-# Measured on the 14 training subjects (sessions with both classes at every place), V(t) only, subject split with
-# seeds 0-3 (3 held-out subjects, 191 transports each): held-out accuracy 77.3 % for the single network (the first
-# member), 79.1 % for the mean member, 78.8 % for 3 members averaged and 79.9 % for 5 (76.4 / 74.3 / 91.7 / 77.1 %);
-# a logistic regression on each segment's duration, path length and peak time gets 79.4 % on the same splits.
-MEMBERS = 5
-NETWORK_INPUTS = ("speed", "elapsed", "path")  # ml.inputs.INPUTS, without importing torch here
-# Same study, 3 members: V(t) only 78.8 %; with elapsed 80.8 %; with elapsed and path 81.6 % (74.9 / 80.6 / 90.1 /
-# 80.7 %, better on three seeds of four); with the moving region's size (sqrt of its area fraction) 79.0 %; with its
-# centroid 80.3 % (71.7 / 79.6 / 87.5 / 82.3 %, two seeds worse). Neither region channel is derived from V, so the
-# segment message would have to carry them; they do not pay for that, and none ships.
-INPUTS = ("speed", "elapsed", "path")
-MAX_MEMBERS = 16  # ml.store.MAX_MEMBERS, without importing torch here
-CURVE_CALIBRATION = "validation"
-CALIBRATION_FOLDS = 5
+CURVE_CALIBRATION = "validation"  # learning-curve's many runs would cost K extra trainings each with crossfit
+CURVE_SIZES = (1, 2, 4)
+CEILING_SEEDS = (0, 1, 2, 3)
 
 
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
-    from carefulness_ros.core.pipeline import FRONT_ENDS
-
     p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")
-    p.add_argument("--annotations", nargs="+", type=Path, metavar="CSV", default=None,
-                   help="one start_s,end_s,movement,label CSV per bag (default: the bag's annotation topic)")
+    add_path_list_option(p, "--annotations", metavar="CSV", help="a start_s,end_s,movement,label CSV per bag, in "
+                         "the bags' order", default="the bag's annotation topic")
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
-    p.add_argument("--workers", type=int, default=2, help="processes for extraction (default 2)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes for extraction (default: %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
-    p.add_argument("--flow-method", choices=("farneback", "dis"), default=None,
-                   help="optical flow the model is trained on (default: the --params file's, else farneback); run "
-                   "and evaluate it with the same method")
-    p.add_argument("--front-end", choices=FRONT_ENDS, default="default",
-                   help="named front-end configuration the V(t) features come from, before --params (default: "
-                   "%(default)s, which follows the hand; every-blob: V(t) over every moving blob, the default before "
-                   "following; paper: the paper's fixed thresholds and signed mean); the whole configuration is "
-                   "recorded in the model card")
-    add_params_argument(p, "override --front-end's")
+    add_front_end_arguments(p, "the front end (--front-end's); the whole configuration is recorded in the model card",
+                            "the V(t) features come from (default: default)")
 
 
 def _add_recipe_arguments(p: argparse.ArgumentParser) -> None:
-    """How each network is trained: the options `ceiling` shares with `train` and `learning-curve`."""
-    p.add_argument("--epochs", type=int, default=200, help="maximum epochs (early stopping ends sooner)")
-    p.add_argument("--learning-rate", type=float, default=5e-3, help="Adam's initial learning rate (default 5e-3)")
-    p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=OTHERS_AS_NC,
+    """How each network is trained (the shipped models' recipe by default): the options `ceiling` shares with
+    `train` and `learning-curve`."""
+    r, m = SHIPPED_RECIPE, SHIPPED_MODEL
+    p.add_argument("--epochs", type=int, default=r.epochs, help="maximum epochs; early stopping ends sooner "
+                   "(default: %(default)s)")
+    p.add_argument("--learning-rate", type=float, default=r.learning_rate,
+                   help="Adam's initial learning rate (default: %(default)s)")
+    p.add_argument("--others-as-nc", action=argparse.BooleanOptionalAction, default=r.others_as_nc,
                    help="also train on segments that detect an annotated reaching/returning movement (no "
-                   f"transport), as not careful (default: {'on' if OTHERS_AS_NC else 'off'})")
-    p.add_argument("--other-weight", type=float, default=OTHER_WEIGHT,
-                   help=f"loss weight of such a reaching/returning example relative to a transport (default "
-                   f"{OTHER_WEIGHT:g})")
-    p.add_argument("--prefix-augment", action="store_true",
+                   "transport), as not careful (default: on)")
+    p.add_argument("--other-weight", type=float, default=r.other_weight,
+                   help="loss weight of such a reaching/returning example relative to a transport (default: "
+                   "%(default)s)")
+    p.add_argument("--prefix-augment", action=argparse.BooleanOptionalAction, default=r.prefix_augment,
                    help="each epoch also train on one random prefix (25-100%% of its length) of every sequence, "
-                   "labelled as the whole movement, so provisional labels on a movement under way are good")
-    p.add_argument("--prefix-weight", type=float, default=PREFIX_WEIGHT,
-                   help=f"loss weight of a prefix example relative to a whole sequence (default {PREFIX_WEIGHT:g})")
-    p.add_argument("--stretch-augment", type=float, default=STRETCH_AUGMENT, metavar="MAX",
+                   "labelled as the whole movement, so provisional labels on a movement under way are good "
+                   "(default: on)")
+    p.add_argument("--prefix-weight", type=float, default=r.prefix_weight,
+                   help="loss weight of a prefix example relative to a whole sequence (default: %(default)s)")
+    p.add_argument("--stretch-augment", type=float, default=r.stretch_augment, metavar="MAX",
                    help="each epoch resample every training sequence in time by a factor drawn log-uniformly from "
-                   "[1/MAX, MAX], its speeds kept (the same movement over a shorter or longer path), so the model "
-                   "leans less on duration where your scenes' paths differ from the training scenario's "
-                   f"(default {STRETCH_AUGMENT:g}; 1 is off)")
+                   "[1/MAX, MAX], its speeds kept, so the model leans less on duration where your scenes' paths "
+                   "differ from the training scenario's; 1 is off (default: %(default)s)")
     p.add_argument("--causal", action="store_true",
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
-    p.add_argument("--channels", nargs="+", choices=NETWORK_INPUTS, default=None, metavar="CHANNEL",
-                   help=f"what the network reads per sample: speed (V(t), the paper's only input), elapsed (samples "
-                   f"since onset), path (V summed so far); elapsed and path are derived from V causally, so "
-                   f"provisional labels read the same (default: {' '.join(INPUTS)}; with --init, the init model's)")
+    add_list_option(p, "--channels", choices=INPUTS, metavar="CHANNEL",
+                    help="what the network reads per sample: speed (V(t), the paper's only input), elapsed (samples "
+                    "since onset), path (V summed so far); derived from V causally, so provisional labels read the "
+                    "same", default=f"{','.join(m.inputs)}; with --init, the init model's")
     p.add_argument("--members", type=int, default=None, metavar="K",
                    help=f"train an ensemble of K networks, each stopped early on its own draw of validation "
-                   f"subjects, and average their logits (default {MEMBERS}; with --init, the init model's; 1 is "
-                   "the paper's single network)")
+                   f"subjects, and average their logits; 1 is the paper's single network (default: {m.members}; "
+                   "with --init, the init model's)")
 
 
 def _add_training_arguments(p: argparse.ArgumentParser) -> None:
     _add_recipe_arguments(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the split, initial weights and batch order")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the split, initial weights and batch order (default: %(default)s)")
     p.add_argument("--init", type=Path, default=None, metavar="MODEL",
                    help="start from this model's weights and input normalisation (fine-tuning; its architecture "
-                   "is kept and its SHA-256 recorded in the new card)")
+                   "is kept and its SHA-256 recorded in the new card) (default: random initial weights)")
     p.add_argument("--refit-normalization", action="store_true",
                    help="with --init: z-score the input with the new training data instead of the init model's "
                    "mean and std (try it when the new camera sees people much nearer or farther)")
     p.add_argument("--calibration", choices=CALIBRATIONS, default=None,
                    help="where the temperature that calibrates p_careful is fitted: none; validation (the "
                    "validation transports); crossfit (out-of-fold predictions of --calibration-folds extra "
-                   f"models over the training and validation subjects) (default: train {CALIBRATION}, falling back "
-                   f"to validation when the subjects are too few for the folds; learning-curve {CURVE_CALIBRATION})")
-    p.add_argument("--calibration-folds", type=int, default=CALIBRATION_FOLDS, metavar="K",
-                   help=f"folds of --calibration crossfit, each one extra training (default {CALIBRATION_FOLDS})")
-    p.add_argument("--no-calibration", action="store_true", help="the same as --calibration none")
+                   f"models over the training and validation subjects) (default: train {SHIPPED_RECIPE.calibration}, "
+                   "falling back to validation when the subjects are too few for the folds; learning-curve "
+                   f"{CURVE_CALIBRATION})")
+    p.add_argument("--calibration-folds", type=int, default=SHIPPED_RECIPE.calibration_folds, metavar="K",
+                   help="folds of --calibration crossfit, each one extra training (default: %(default)s)")
 
 
 def add_parser(sub: Any) -> None:
@@ -134,51 +108,58 @@ def add_parser(sub: Any) -> None:
         "p_careful, cross-fitted by default over the training subjects (--calibration). Extracted sequences are "
         "cached, so retraining does not recompute optical flow.")
     _add_data_arguments(p)
-    p.add_argument("--out", type=Path, required=True, help="model path prefix, e.g. models/my_lab")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="MODEL",
+                   help="model path prefix to write MODEL.json and MODEL.safetensors at, e.g. models/my_lab "
+                   "(required)")
     p.add_argument("--split", choices=("subject", "random"), default="subject",
-                   help="hold out whole subjects (default) or a stratified random 72/8/20 split")
+                   help="hold out whole subjects, or a stratified random 72/8/20 split (default: %(default)s)")
     _add_training_arguments(p)
     p.set_defaults(func=run)
 
-    p = sub.add_parser(
-        "learning-curve", help="held-out accuracy against the number of training subjects (1, 2, 4)",
-        description="Hold out some subjects for testing, train on 1, 2, 4, ... of the others (20% of their "
-        "sequences for validation), from scratch and, with --init, from an existing model; prints a table and "
-        "writes every run as JSON. Use it to decide how many people of a new lab to record.")
+
+def add_research_parsers(sub: Any) -> None:
+    p = add_research_parser(
+        sub, "learning-curve", "held-out accuracy against the number of training subjects",
+        "Hold out some subjects for testing, train on 1, 2, 4, ... of the others (20% of their sequences for "
+        "validation), from scratch and, with --init, from an existing model; prints a table and writes every run "
+        "as JSON. Use it to decide how many people of a new lab to record.")
     _add_data_arguments(p)
     group = p.add_mutually_exclusive_group(required=True)
-    group.add_argument("--test-subjects", nargs="+", metavar="SUBJECT", help="the subjects to test on")
+    add_list_option(group, "--test-subjects", metavar="SUBJECT", help="the subjects to test on (this or "
+                    "--test-count is required)")
     group.add_argument("--test-count", type=int, metavar="N", help="test on N subjects drawn with --seed")
-    p.add_argument("--sizes", nargs="+", type=int, default=[1, 2, 4], metavar="N",
-                   help="numbers of training subjects (default 1 2 4)")
-    p.add_argument("--draws", type=int, default=1, help="draws of training subjects per size, averaged (default 1)")
-    p.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    add_list_option(p, "--sizes", positive_int, metavar="N", help="numbers of training subjects",
+                    default=",".join(map(str, CURVE_SIZES)))
+    p.add_argument("--draws", type=positive_int, default=1,
+                   help="draws of training subjects per size, averaged (default: %(default)s)")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="FILE",
+                   help="JSON file to write every run and the summary to (required)")
     _add_training_arguments(p)
     p.set_defaults(func=run_curve)
 
-    p = sub.add_parser(
-        "ceiling", help="the network on the pipeline's V(t) beside the same network on the ideal V(t)",
-        description="For each seed's subject split, train the same recipe twice, on the pipeline's V(t) segments "
+    p = add_research_parser(
+        sub, "ceiling", "the network on the pipeline's V(t) and on the ideal V(t)",
+        "For each seed's subject split, train the same recipe twice, on the pipeline's V(t) segments "
         "and on the ideal front end's (the hand's true image speed from NAME.truth.csv, written by carefulness "
         "synth/dataset, cut at the same tau), and fit a logistic regression on each transport's duration, path "
         "length and speed-peak time to both on the same training subjects. Prints the held-out accuracies and the "
         "pooled calibration; tells whether the front end or the image speed itself limits the classifier.")
     _add_data_arguments(p)
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3], metavar="SEED",
-                   help="one subject split (and training seed) each (default 0 1 2 3)")
-    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the figures as JSON")
+    add_list_option(p, "--seeds", int, metavar="SEED", help="one subject split (and training seed) each",
+                    default=",".join(map(str, CEILING_SEEDS)))
+    add_json_option(p, "figures")
     _add_recipe_arguments(p)
     # what a model file needs and a ceiling does not: no temperature (the pooled ECE is reported instead)
     p.set_defaults(func=run_ceiling, seed=0, init=None, refit_normalization=False, calibration="none",
-                   no_calibration=False, calibration_folds=CALIBRATION_FOLDS)
+                   calibration_folds=SHIPPED_RECIPE.calibration_folds)
 
 
-def _pipeline_config(args: argparse.Namespace) -> PipelineConfig:
-    """--front-end, then the --params file, then --flow-method."""
-    from carefulness_ros.cli.front_end_args import read_params, with_flow_method
-    from carefulness_ros.core.pipeline import front_end
+def _pipeline_config(args: argparse.Namespace) -> FrontEndConfig:
+    """--front-end (default: default), then the --params file, then --flow-method."""
+    from carefulness_ros.cli.front_end_args import resolve
+    from carefulness_ros.core.front_end import FrontEndConfig
 
-    return with_flow_method(read_params(args.params, front_end(args.front_end)), args.flow_method)
+    return resolve(args, FrontEndConfig())
 
 
 def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
@@ -193,7 +174,9 @@ def _features(args: argparse.Namespace, command: str,
     """Check the training options, then extract the bags (found from args.inputs unless given; cached)."""
     from carefulness_ros.cli.annotate_cmd import report_unlabelled
     from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.io.extract import extract_many, find_bags
 
+    refuse_csv_inputs(args.inputs)
     if args.epochs < 1:
         raise UserError("--epochs must be at least 1")
     if not args.learning_rate > 0:
@@ -204,8 +187,6 @@ def _features(args: argparse.Namespace, command: str,
         raise UserError("--prefix-weight must be positive")
     if not 1.0 <= args.stretch_augment <= 3.0:
         raise UserError("--stretch-augment must be between 1 (off) and 3")
-    if args.no_calibration and args.calibration not in (None, "none"):
-        raise UserError(f"--no-calibration contradicts --calibration {args.calibration}; give one of them")
     if args.calibration_folds < 2:
         raise UserError("--calibration-folds must be at least 2")
     if args.members is not None and not 1 <= args.members <= MAX_MEMBERS:
@@ -267,20 +248,19 @@ def _init_model(args: argparse.Namespace) -> LoadedModel | None:
 
 
 def _configs(args: argparse.Namespace, split: str, init: LoadedModel | None,
-             default: str = CALIBRATION) -> tuple[Any, Any]:
+             default: str = SHIPPED_RECIPE.calibration) -> tuple[Any, Any]:
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.ml.model import ModelConfig
-    from carefulness_ros.ml.train import TrainConfig
 
-    train_config = TrainConfig(epochs=args.epochs, seed=args.seed, split=split, learning_rate=args.learning_rate,
-                               other_weight=args.other_weight, prefix_augment=args.prefix_augment,
-                               prefix_weight=args.prefix_weight, stretch_augment=args.stretch_augment,
-                               refit_normalization=args.refit_normalization,
-                               calibration="none" if args.no_calibration else args.calibration or default,
-                               calibration_folds=args.calibration_folds)
+    train_config = replace(SHIPPED_RECIPE, epochs=args.epochs, seed=args.seed, split=split,
+                           learning_rate=args.learning_rate, other_weight=args.other_weight,
+                           others_as_nc=args.others_as_nc, prefix_augment=args.prefix_augment,
+                           prefix_weight=args.prefix_weight, stretch_augment=args.stretch_augment,
+                           refit_normalization=args.refit_normalization, calibration=args.calibration or default,
+                           calibration_folds=args.calibration_folds)
     if init is None:
-        model_config = ModelConfig(bidirectional=not args.causal, members=args.members or MEMBERS,
-                                   inputs=tuple(args.channels or INPUTS))
+        model_config = replace(SHIPPED_MODEL, bidirectional=not args.causal,
+                               members=args.members or SHIPPED_MODEL.members,
+                               inputs=tuple(args.channels or SHIPPED_MODEL.inputs))
     else:  # the init model's architecture, with its own number of members unless --members says otherwise
         model_config = replace(init.module.config, members=args.members or init.module.config.members)
         if args.channels and tuple(args.channels) != init.module.config.inputs:
@@ -293,8 +273,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.io.params_file import config_to_dict
-    from carefulness_ros.ml.prefixes import prefix_accuracy
+    from carefulness_ros.ml.card import held_out_metrics, split_counts, training_card
     from carefulness_ros.ml.store import save_model
     from carefulness_ros.ml.train import crossfit_folds, split_samples, train
 
@@ -304,13 +283,11 @@ def run(args: argparse.Namespace) -> int:
     train_config, model_config = _configs(args, args.split, init)  # bad network options fail before any work
     bags, samples, stats = _samples(args, "train")
     try:
-        train_set, val_set, test_set = split_samples(samples, train_config)
+        splits = split_samples(samples, train_config)
     except ValueError as err:
         raise UserError(str(err)) from err
-    counts = {name: {lab: sum(s.label == lab and s.is_transport for s in part) for lab in ("C", "NC")}
-              | {"other_NC": sum(not s.is_transport for s in part)}
-              for name, part in (("train", train_set), ("validation", val_set), ("test", test_set))}
-    print("split:", json.dumps(counts))
+    train_set, val_set, test_set = splits
+    print("split:", json.dumps(split_counts(*splits)))
     if args.calibration is None and train_config.calibration == "crossfit":
         try:
             crossfit_folds(train_set + val_set, train_config)
@@ -321,35 +298,10 @@ def run(args: argparse.Namespace) -> int:
         result = train(train_set, val_set, test_set, train_config, model_config, init=init)
     except ValueError as err:  # e.g. too few subjects for the calibration folds
         raise UserError(str(err)) from err
-    test: dict[str, Any] = result.test
-    if test:
-        transports = [s for s in test_set if s.is_transport]
-        test["prefixes"] = prefix_accuracy(_classifier_of(result), [s.speeds for s in transports],
-                                           [s.label for s in transports])
-    extra = {
-        "description": f"{'BiLSTM' if result.module.config.bidirectional else 'causal LSTM'} "
-                       "(32 units per direction) over tangential velocity V(t) at 15 Hz"
-                       + (f", an ensemble of {members} averaged" if (members := result.module.config.members) > 1
-                          else ""),
-        "training_data": {"bags": [b.name for b in bags], "sequences": counts,
-                          "subjects": {"train": sorted({s.subject for s in train_set}),
-                                       "validation": sorted({s.subject for s in val_set}),
-                                       "test": sorted({s.subject for s in test_set})},
-                          "matching": asdict(stats)},
-        "training": {**asdict(train_config), "others_as_nc": args.others_as_nc, "best_epoch": result.best_epoch,
-                     "member_epochs": result.member_epochs,
-                     "epochs_run": len(result.history)},
-        "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(args.init)},
-        "calibration": result.calibration,
-        "features": {"flow_method": config.flow.method, "front_end": args.front_end,
-                     "params_file": str(args.params) if args.params else None,
-                     "feature_rate_hz": config.flow.feature_rate_hz,
-                     "image_size": [config.flow.width, config.flow.height],
-                     "pipeline": config_to_dict(config)},  # all of it: what run and evaluate compare against
-        "metrics": {"test": test, "final_epoch": result.history[-1] if result.history else {}},
-        "command": "carefulness train " + " ".join(sys.argv[2:]),
-    }
-    card = save_model(args.out, result.module, result.normalization, extra)
+    test = held_out_metrics(result, test_set)
+    card = save_model(args.out, result.module, result.normalization,
+                      training_card(result, splits, bags, stats, train_config, config, args.params, test,
+                                    "carefulness train " + " ".join(sys.argv[2:]), init, args.init))
     if test:
         print(f"held-out test: accuracy {test['accuracy']:.3f}, F1(NC) {test['f1'] or 0:.3f}, "
               f"precision {test['precision'] or 0:.3f}, recall {test['recall'] or 0:.3f}, "
@@ -367,12 +319,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _classifier_of(result: Any) -> Any:
-    from carefulness_ros.ml.infer import CarefulnessClassifier
-
-    return CarefulnessClassifier(result.loaded())
-
-
 def run_curve(args: argparse.Namespace) -> int:
     import random
 
@@ -382,8 +328,6 @@ def run_curve(args: argparse.Namespace) -> int:
     from carefulness_ros.ml.curve import learning_curve
 
     torch.set_num_threads(1)
-    if args.draws < 1:
-        raise UserError("--draws must be at least 1")
     _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     train_config, model_config = _configs(args, "random", init, CURVE_CALIBRATION)
@@ -405,18 +349,19 @@ def run_curve(args: argparse.Namespace) -> int:
     pool = [s for s in samples if s.subject not in test_subjects]
     test = [s for s in samples if s.subject in test_subjects]
     try:
-        curve = learning_curve(pool, test, args.sizes, init, train_config, args.draws, model_config=model_config)
+        curve = learning_curve(pool, test, args.sizes or list(CURVE_SIZES), init, train_config, args.draws,
+                               model_config=model_config)
     except ValueError as err:
         raise UserError(str(err)) from err
     curve["command"] = "carefulness learning-curve " + " ".join(sys.argv[2:])
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(curve, indent=2) + "\n")
+    wrote = write_json(args.out, curve)
     print(f"test subjects {' '.join(curve['test_subjects'])} ({curve['test_transports']} transports)")  # type: ignore[arg-type]
     print(f"{'subjects':>8}  {'start':<8}  {'mean accuracy':>13}  {'min':>6}  {'max':>6}")
     for row in curve["summary"]:  # type: ignore[attr-defined]
         print(f"{row['subjects']:>8}  {row['start']:<8}  {row['mean_accuracy']!s:>13}  {row['min_accuracy']!s:>6}  "
               f"{row['max_accuracy']!s:>6}")
-    print(f"wrote {args.out}")
+    if wrote:
+        print(wrote)
     return 0
 
 
@@ -424,15 +369,17 @@ def run_ceiling(args: argparse.Namespace) -> int:
     import torch
 
     from carefulness_ros.cli.errors import UserError
+    from carefulness_ros.core.front_end import to_record
     from carefulness_ros.eval.ceiling import ceiling, format_summary, summarize
     from carefulness_ros.eval.frontend import ideal_features
     from carefulness_ros.io.errors import BagError
-    from carefulness_ros.io.params_file import config_to_dict
+    from carefulness_ros.io.extract import find_bags
     from carefulness_ros.io.truth import truth_path
 
     torch.set_num_threads(1)
     config = _pipeline_config(args)  # a bad --params file fails here, before any work
     train_config, model_config = _configs(args, "subject", None, "none")
+    refuse_csv_inputs(args.inputs)
     try:
         bags = find_bags(args.inputs)
     except BagError as err:
@@ -453,19 +400,17 @@ def run_ceiling(args: argparse.Namespace) -> int:
                         f"{' '.join(subjects)}); give it more people's sessions")
     ideal_samples, _ = _collect(args, [i for i in ideal if i is not None])
     try:
-        splits = ceiling({"pipeline": samples, "ideal": ideal_samples}, args.seeds, train_config, model_config,
-                         config.segmentation.sample_period_s)
+        splits = ceiling({"pipeline": samples, "ideal": ideal_samples}, args.seeds or list(CEILING_SEEDS),
+                         train_config, model_config, config.segmentation.sample_period_s)
     except ValueError as err:  # too few subjects for a split, one class only
         raise UserError(str(err)) from err
     summary = summarize(splits)
-    summary.update(command="carefulness ceiling " + " ".join(sys.argv[2:]), front_end=config_to_dict(config),
+    summary.update(command="carefulness ceiling " + " ".join(sys.argv[2:]), front_end=to_record(config),
                    recipe={"train": asdict(train_config), "model": model_config.to_dict()})
     for split in summary["splits"]:
         print(f"seed {split['seed']}: test subjects {' '.join(split['test_subjects'])}, validation "
               f"{' '.join(split['validation_subjects'])}")
     print(format_summary(summary))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    if args.json is not None and (wrote := write_json(args.json, summary)):
+        print(wrote)
     return 0

@@ -34,7 +34,7 @@ def drafted(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]
     root = tmp_path_factory.mktemp("annotate")
     bag = root / "session"
     assert cli("synth", str(bag), "--trials", "2").returncode == 0
-    result = cli("annotate", str(bag), "--out", str(root / "draft.csv"))
+    result = cli("annotate", str(bag), str(root / "draft.csv"))
     assert result.returncode == 0, result.stderr
     assert f"wrote {root / 'draft.csv'}" in result.stdout and "draft.html" in result.stdout
     return bag, bag.with_suffix(".csv"), root / "draft.csv"
@@ -44,29 +44,29 @@ def test_annotate_does_not_overwrite_a_csv_someone_may_have_labelled(drafted: tu
     bag, _, draft = drafted
     labelled = draft.read_text().replace("transport,\n", "transport,C\n", 1)
     draft.write_text(labelled)
-    again = cli("annotate", str(bag), "--out", str(draft))
+    again = cli("annotate", str(bag), "--out", str(draft))  # the deprecated spelling still works
     assert again.returncode == 1 and again.stderr.strip().count("\n") == 0
     assert "already exists" in again.stderr and "--force" in again.stderr
     assert draft.read_text() == labelled
-    forced = cli("annotate", str(bag), "--out", str(draft), "--force")
+    forced = cli("annotate", str(bag), str(draft), "--force")
     assert forced.returncode == 0, forced.stderr
     assert all(r["label"] == "" for r in _rows(draft))
 
 
-@pytest.mark.parametrize(("args", "message"), [(["--out", "draft.txt"], "ending in .csv"),
-                                               (["--frames", "0"], "must be at least 1")])
+@pytest.mark.parametrize(("args", "message"), [(["draft.txt"], "ending in .csv"),
+                                               (["d.csv", "--frames", "0"], "must be at least 1"),
+                                               ([], "give the draft CSV to write after the bag")])
 def test_annotate_refuses_bad_arguments(drafted: tuple[Path, Path, Path], tmp_path: Path, args: list[str],
                                         message: str) -> None:
     bag, _, _ = drafted
-    argv = ["annotate", str(bag), *[str(tmp_path / a) if a.endswith(".txt") else a for a in args]]
-    if "--out" not in args:
-        argv += ["--out", str(tmp_path / "d.csv")]
+    argv = ["annotate", str(bag), *[str(tmp_path / a) if a.endswith((".txt", ".csv")) else a for a in args]]
     result = cli(*argv)
-    assert result.returncode in (1, 2) and message in result.stderr and "Traceback" not in result.stderr
+    assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr
+    assert not list(tmp_path.iterdir())
 
 
 def test_annotate_on_a_missing_bag_is_one_clear_line(tmp_path: Path) -> None:
-    result = cli("annotate", str(tmp_path / "nothing"), "--out", str(tmp_path / "d.csv"))
+    result = cli("annotate", str(tmp_path / "nothing"), str(tmp_path / "d.csv"))
     assert result.returncode == 1 and result.stderr.strip().count("\n") == 0
     assert "no such bag" in result.stderr and not (tmp_path / "d.csv").exists()
 
@@ -116,9 +116,9 @@ def test_evaluate_and_train_refuse_a_row_outside_the_bag(drafted: tuple[Path, Pa
 def test_train_on_a_draft_nobody_labelled_says_so(drafted: tuple[Path, Path, Path], tmp_path: Path) -> None:
     bag, _, draft = drafted
     fresh = tmp_path / "fresh.csv"
-    assert cli("annotate", str(bag), "--out", str(fresh)).returncode == 0
+    assert cli("annotate", str(bag), str(fresh)).returncode == 0
     n = len(_rows(fresh))
-    result = cli("train", str(bag), "--annotations", str(fresh), "--out", str(tmp_path / "m"), "--epochs", "1")
+    result = cli("train", str(bag), "--annotations", str(fresh), "-o", str(tmp_path / "m"), "--epochs", "1")
     assert result.returncode == 1
     assert f"skipping {n} unlabelled rows" in result.stderr
     assert "no annotated transport matched" in result.stderr and "Traceback" not in result.stderr

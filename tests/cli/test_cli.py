@@ -1,4 +1,5 @@
-"""The command line: helpful --help, usage errors for unknown options, one-line errors for bad inputs."""
+"""The command line: helpful --help, usage errors for unknown options, one-line errors for bad inputs, list options
+that leave the positionals alone, --json FILE everywhere."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from tests.conftest import cli
 
 COMMANDS = ["synth", "dataset", "import-video", "train", "evaluate", "annotate", "replay", "record", "run", "demo",
-            "echo", "bench"]
+            "echo", "bag-info", "frontend", "learning-curve", "ceiling", "bench"]
 
 
 def test_every_command_has_help() -> None:
@@ -29,6 +30,81 @@ def test_usage_errors_exit_2(args: list[str]) -> None:
     result = cli(*args)
     assert result.returncode == 2
     assert "usage:" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    (["evaluate", "--annotations", "a.csv", "B"], {"bags": ["B"], "annotations": ["a.csv"]}),
+    (["evaluate", "--annotations", "a.csv", "--annotations", "b.csv", "B", "C"],
+     {"bags": ["B", "C"], "annotations": ["a.csv", "b.csv"]}),
+    (["train", "--annotations", "a.csv", "B", "-o", "m"], {"inputs": ["B"], "annotations": ["a.csv"], "out": "m"}),
+    (["train", "B", "--channels", "speed,elapsed", "--channels", "path", "--out", "m"],
+     {"channels": ["speed", "elapsed", "path"], "out": "m"}),
+    (["replay", "--topics", "t", "B"], {"bag": "B", "topics": ["t"]}),
+    (["record", "--topics", "a,b", "--topics", "c", "OUT"], {"out": "OUT", "topics": ["a", "b", "c"]}),
+    (["learning-curve", "--test-subjects", "s1,s2", "--sizes", "1,2", "B", "-o", "c.json"],
+     {"inputs": ["B"], "test_subjects": ["s1", "s2"], "sizes": [1, 2]}),
+    (["ceiling", "--seeds", "0,1", "B"], {"inputs": ["B"], "seeds": [0, 1]}),
+    (["bench", "--bags", "B", "--bags", "C", "--compare-front-ends", "paper,default:x.yaml"],
+     {"bags": ["B", "C"], "compare_front_ends": ["paper", "default:x.yaml"]}),
+    (["annotate", "B", "d.csv"], {"bag": "B", "out": "d.csv"}),
+    (["annotate", "--out", "d.csv", "B"], {"bag": "B", "out": "d.csv"}),  # the deprecated spelling
+])
+def test_list_options_leave_the_positionals_alone(argv: list[str], expected: dict[str, object]) -> None:
+    from carefulness_ros.cli.main import build_parser
+
+    args = vars(build_parser().parse_args(argv))
+    got = {k: [str(v) for v in args[k]] if isinstance(args[k], list) and k not in ("sizes", "seeds") else
+           str(args[k]) if k in ("bag", "out") else args[k] for k in expected}
+    assert got == expected
+
+
+@pytest.mark.parametrize(("args", "says"), [(["record", "o", "--topics", "a,,b"], "empty item"),
+                                            (["train", "b", "-o", "m", "--channels", "speed,colour"], "'colour'"),
+                                            (["learning-curve", "b", "-o", "c", "--sizes", "0", "--test-count", "1"],
+                                             "must be at least 1")])
+def test_a_bad_list_item_is_a_usage_error_naming_it(args: list[str], says: str) -> None:
+    result = cli(*args)
+    assert result.returncode == 2 and says in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("argv", [["--annotations", "a.csv", "b.csv", "BAG"],
+                                  ["BAG", "--annotations", "a.csv", "b.csv"]])
+def test_a_csv_among_the_bags_says_how_to_give_annotation_files(argv: list[str], tmp_path: Path) -> None:
+    """`--annotations labels/*.csv`: the shell spreads the CSVs; the second one lands among the bags, or after."""
+    result = cli("evaluate", *[str(tmp_path / a) if a == "BAG" else a for a in argv])
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "b.csv" in result.stderr and "give each annotation file with its own --annotations" in result.stderr
+
+
+def test_evaluate_takes_its_annotations_before_the_bag(short_bag: Path, random_model: Path, tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "r" / "results.json"
+    result = cli("evaluate", "--annotations", str(short_bag.with_suffix(".csv")), str(short_bag), "--model",
+                 str(random_model), "--json", str(out), "--workers", "1")
+    assert result.returncode == 0, result.stderr
+    results = json.loads(out.read_text())
+    assert results["annotated"] is True and results["transports"]["total"] == 4
+    assert [b["path"] for b in results["bags"]] == [str(short_bag)] and results["partial"] is False
+    assert f"wrote {out}" in result.stdout and not list(out.parent.glob(".*partial"))
+
+
+def test_replay_takes_its_topics_before_the_bag(short_bag: Path) -> None:
+    result = cli("replay", "--topics", "camera/image_raw", str(short_bag), "--rate", "20", timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert f"playing {short_bag} (1080 messages on camera/image_raw)" in result.stdout
+
+
+def test_bag_info_writes_json_to_a_file_or_to_stdout(short_bag: Path, tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "info.json"
+    result = cli("bag-info", str(short_bag), "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    info = json.loads(out.read_text())
+    assert info["damage"] == "" and "camera/image_raw" in result.stdout and f"wrote {out}" in result.stdout
+    result = cli("bag-info", str(short_bag), "--json", "-")
+    assert result.returncode == 0 and json.loads(result.stdout) == info  # JSON only: the text is left out
 
 
 def test_a_missing_model_is_one_clear_line(short_bag: Path, tmp_path: Path) -> None:

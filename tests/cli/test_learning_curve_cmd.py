@@ -13,8 +13,8 @@ from tests.conftest import cli
 def test_learning_curve_trains_on_growing_subject_sets_and_tests_on_the_held_out_one(
         four_subjects: Path, tmp_path: Path, random_model: Path) -> None:
     out = tmp_path / "curve.json"
-    result = cli("learning-curve", str(four_subjects), "--test-count", "1", "--sizes", "1", "2", "--draws", "1",
-                 "--epochs", "3", "--init", str(random_model), "--out", str(out), "--workers", "1")
+    result = cli("learning-curve", str(four_subjects), "--test-count", "1", "--sizes", "1,2", "--draws", "1",
+                 "--epochs", "3", "--init", str(random_model), "-o", str(out), "--workers", "1")
     assert result.returncode == 0, result.stderr
     curve = json.loads(out.read_text())
     assert len(curve["test_subjects"]) == 1
@@ -35,7 +35,7 @@ def test_asking_to_test_on_every_subject_is_one_clear_line(four_subjects: Path, 
 
 
 @pytest.mark.parametrize(("extra", "words"), [
-    (["--channels", "speed", "elapsed"], "drop --channels"),  # the init model reads V(t) only
+    (["--channels", "speed,elapsed"], "drop --channels"),  # the init model reads V(t) only
     (["--members", "0"], "--members must be between 1 and 16"),
     (["--stretch-augment", "0.5"], "--stretch-augment must be between 1 (off) and 3"),
 ])

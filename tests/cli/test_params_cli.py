@@ -10,8 +10,7 @@ from typing import Any
 
 import pytest
 
-from carefulness_ros.core.pipeline import PipelineConfig, front_end
-from carefulness_ros.io.params_file import config_to_dict
+from carefulness_ros.core.front_end import FrontEndConfig, preset, to_record
 from tests.conftest import cli
 from tests.io.foreign_bags import camera_stream, movement_spans, moving_pattern, write_rosbags
 
@@ -115,11 +114,11 @@ def test_evaluate_runs_the_file_and_names_what_differs_from_the_model(
                    "parameters, or train one on these)"]
     results = json.loads((tmp_path / "file.json").read_text())
     assert results["transports"] == {"total": 2, "detected": 0}
-    assert results["front_end"] == {"config": config_to_dict(_with(PipelineConfig(), min_duration_s=2.0)),
+    assert results["front_end"] == {"config": to_record(_with(FrontEndConfig(), min_duration_s=2.0)),
                                     "params_file": str(path)}
 
 
-def _with(config: PipelineConfig, **segmentation: Any) -> PipelineConfig:
+def _with(config: FrontEndConfig, **segmentation: Any) -> FrontEndConfig:
     import dataclasses
 
     return dataclasses.replace(config, segmentation=dataclasses.replace(config.segmentation, **segmentation))
@@ -134,7 +133,7 @@ def test_the_named_front_end_is_the_base_and_the_file_overrides_it(tmp_path: Pat
                               "--json", str(tmp_path / "r.json"))
     assert status == 0
     config = json.loads((tmp_path / "r.json").read_text())["front_end"]["config"]
-    paper = config_to_dict(front_end("paper"))
+    paper = to_record(preset("paper"))
     paper["region"]["magnitude_threshold"] = 25.0
     assert config == paper
     named = re.findall(r"([a-z_]+\.[a-z_]+) \S+ (?:\(model\) )?vs", err[0])
@@ -147,19 +146,18 @@ def test_train_records_the_configuration_it_ran_and_evaluate_takes_it_from_the_c
 
     bags = [str(b) for b, _ in pattern_bags]
     csvs = [str(c) for _, c in pattern_bags]
-    train = ["train", *bags, "--annotations", *csvs, "--epochs", "2", "--workers", "1"]
+    train = ["train", *bags, *[a for c in csvs for a in ("--annotations", c)], "--epochs", "2", "--workers", "1"]
     status, _, err = _command(capsys, *train, "--params", str(_file(tmp_path, NO_SEGMENTS)), "--out",
                               str(tmp_path / "none"))
     assert status == 1 and "no annotated transport matched a segment" in err[-1]  # the file was applied
 
     path = _file(tmp_path, "segmentation:\n  ros__parameters: {segmentation.end_hold_samples: 2}\n", "hold.yaml")
-    status, out, err = _command(capsys, *train, "--params", str(path), "--out", str(tmp_path / "m"))
+    status, out, err = _command(capsys, *train, "--params", str(path), "-o", str(tmp_path / "m"))
     assert status == 0, err
     assert "3 bags: 6 annotated transports, 6 matched to a segment" in out
-    expected = _with(PipelineConfig(), end_hold_samples=2)
+    expected = _with(FrontEndConfig(), end_hold_samples=2)
     card = json.loads((tmp_path / "m.json").read_text())
-    assert card["features"]["pipeline"] == config_to_dict(expected)
-    assert card["features"]["params_file"] == str(path) and card["features"]["front_end"] == "default"
+    assert card["features"] == {"front_end": to_record(expected), "params_file": str(path)}
     assert load_model(tmp_path / "m").front_end_config == expected
 
     evaluate = ["evaluate", bags[0], "--model", str(tmp_path / "m"), "--workers", "1"]
@@ -174,17 +172,17 @@ def test_old_cards_are_the_named_front_end_they_record(tmp_path: Path, random_mo
     from carefulness_ros.ml.shipped import SHIPPED_MODELS
     from carefulness_ros.ml.store import load_model, paths_for
 
-    assert load_model(random_model).front_end_config == front_end("default")  # features: {front_end: default}
+    assert load_model(random_model).front_end_config == preset("default")  # features: {front_end: default}
     dis = load_model(SHIPPED_MODELS["dis"])
     if "pipeline" not in dis.card["features"]:
-        assert dis.front_end_config == front_end("default", "dis")
+        assert dis.front_end_config == preset("default", "dis")
     _, card_path = paths_for(random_model)
     card = json.loads(card_path.read_text())
     del card["features"]
     weights, _ = paths_for(tmp_path / "old")
     weights.write_bytes(paths_for(random_model)[0].read_bytes())
     (tmp_path / "old.json").write_text(json.dumps(card))
-    assert load_model(tmp_path / "old").front_end_config == front_end("paper")  # before front ends had names
+    assert load_model(tmp_path / "old").front_end_config == preset("paper")  # before front ends had names
     card["features"] = {"front_end": "default", "pipeline": {"region": {"magnitude_threshold": "six"}}}
     (tmp_path / "old.json").write_text(json.dumps(card))
     with pytest.raises(Exception, match="front-end configuration"):
@@ -223,9 +221,25 @@ def test_bench_gives_the_file_over_each_named_front_end(tmp_path: Path) -> None:
 def test_bench_compares_a_named_front_end_with_its_own_file_and_refuses_a_bad_one_first(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = _file(tmp_path, BAD["unknown"][0])  # type: ignore[arg-type]
-    status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", f"default:{bad}")
+    status, out, err = _command(capsys, "bench", "--compare-front-ends", f"default,default:{bad}")
     assert status == 2
     assert err == [f"carefulness bench: --params {bad}: region.magnitude is not a parameter of velocity; "
                    "did you mean region.magnitude_threshold?"]
-    status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", "nonesuch:x.yaml")
-    assert status == 1 and err == ["carefulness bench: unknown front end 'nonesuch'; use default, every-blob, paper"]
+    status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", "--compare-front-ends",
+                                "nonesuch:x.yaml")
+    assert status == 1 and err == ["carefulness bench: unknown front end 'nonesuch'; use default, paper"]
+
+
+def test_run_gives_the_nodes_the_named_front_end_with_the_file_over_it(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from carefulness_ros.benchmark.front_ends import front_end_params
+    from carefulness_ros.cli.graph_cmd import _options
+    from carefulness_ros.cli.main import build_parser
+
+    path = _file(tmp_path, "velocity:\n  ros__parameters: {region.magnitude_threshold: 25.0}\n")
+    for argv in (["--front-end", "paper"], ["--front-end", "paper", "--params", str(path)]):
+        args = build_parser().parse_args(["run", *argv])
+        given = _options(args, ("optical_flow", "velocity", "segmentation"), [], {}).node_params
+        assert given == front_end_params("paper", args.params)  # what bench gives the graph for the same front end
+    assert dict(given["velocity"])["region.magnitude_threshold"] == "25.0"
+    assert "warning: model carefulness_bilstm was trained on another front-end configuration" in capsys.readouterr().err
