@@ -1,100 +1,106 @@
-"""A ROS 2 parameter file read into the front end's PipelineConfig exactly as the nodes read it."""
+"""A ROS 2 parameter file read into the front end's FrontEndConfig exactly as the nodes read it."""
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
 import fnmatch
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from carefulness_ros.core.early import EarlyConfig
 from carefulness_ros.core.errors import ConfigError
-from carefulness_ros.core.pipeline import PipelineConfig, front_end
+from carefulness_ros.core.front_end import NODE_SECTIONS, SECTION_TYPES, FrontEndConfig, with_flow_method
 from carefulness_ros.io.errors import IoError
 
-# Which node declares which stage configuration under which prefix (ros/optical_flow.py, velocity.py,
-# segmentation.py: StageParameters(node, Config, prefix)). The PipelineConfig field named by the prefix is the
-# front end; the others are valid in the file but do not change the features.
-STAGES: dict[str, tuple[tuple[str, type[Any]], ...]] = {
-    "optical_flow": (("flow", type(PipelineConfig().flow)),),
-    "velocity": (("region", type(PipelineConfig().region)),),
-    "segmentation": (("segmentation", type(PipelineConfig().segmentation)), ("early", EarlyConfig)),
-}
-# The graph's plain parameters (declared with ros/params.py declare), by node: name -> default, whose type is the
-# parameter's. tests/ros/test_params_file_nodes.py checks this against the nodes.
+# The graph's nodes by their ROS names, and the plain parameters each declares (ros/params.py declare): name ->
+# default, whose type is the parameter's. tests/ros/test_params_file_nodes.py checks this against the nodes.
 PLAIN: dict[str, dict[str, Any]] = {
-    "optical_flow": {"image_transport": "auto", "frame_id": "", "camera_queue_depth": 1},
-    "velocity": {},
-    "segmentation": {},
-    "classifier": {"model": ""},
-    "camera_source": {"source": "synthetic", "fps": 30.0, "scenario": "shelves", "seed": 0, "compressed": False,
-                      "bag": "", "rate": 1.0, "loop": False, "restamp": True, "frame_id": "camera_optical_frame"},
+    "carefulness_optical_flow": {"image_transport": "raw", "camera_reliability": "best_effort", "frame_id": "",
+                                 "camera_queue_depth": 1},
+    "carefulness_velocity": {},
+    "carefulness_segmentation": {},
+    "carefulness_classifier": {"model": ""},
+    "carefulness_camera_source": {"source": "synthetic", "fps": 30.0, "scenario": "shelves", "seed": 0,
+                                  "compressed": False, "bag": "", "rate": 1.0, "loop": False, "restamp": True,
+                                  "frame_id": "camera_optical_frame"},
     "carefulness_behaviour_example": {"min_confidence": 0.6, "min_early_confidence": 0.8},
 }
 EVERY_NODE = {"use_sim_time": False, "start_type_description_service": True}  # rclpy declares these itself
 NODES = tuple(PLAIN)
 PARAMETERS = "ros__parameters"
+# What the nodes were called before their names said whose they are; a parameter file may still use these.
+FORMER_NAMES = {"optical_flow": "carefulness_optical_flow", "velocity": "carefulness_velocity",
+                "segmentation": "carefulness_segmentation", "classifier": "carefulness_classifier",
+                "camera_source": "carefulness_camera_source"}
+# The period of V(t) is 1 / the optical flow node's feature rate, which the segmentation node declares too (one
+# value, given to both, e.g. under /**); segmentation.sample_period_s is derived from it, not a parameter.
+FEATURE_RATE = "flow.feature_rate_hz"
+SAMPLE_PERIOD = "segmentation.sample_period_s"
+RATE_READERS = ("carefulness_optical_flow", "carefulness_segmentation")
 
 
 class ParamsFileError(IoError):
     """A parameter file the nodes would refuse; the message names the file and the parameter."""
 
 
-def read_pipeline_config(path: Path, base: PipelineConfig | None = None,
-                         namespace: str | None = None) -> PipelineConfig:
+def resolve_front_end(base: FrontEndConfig, params: Path | None = None, flow_method: str | None = None,
+                      namespace: str | None = None) -> FrontEndConfig:
+    """The front end a run uses: `base` (a preset, or the model's), the parameter file's front-end parameters over
+    it, then `flow_method`. Every command that runs the front end resolves it here."""
+    return with_flow_method(read_front_end(params, base, namespace) if params is not None else base, flow_method)
+
+
+def read_front_end(path: Path, base: FrontEndConfig | None = None, namespace: str | None = None) -> FrontEndConfig:
     """`base` (default: the dataclass defaults) with the front-end parameters the file sets, validated as the nodes
     validate them; ParamsFileError naming the file and the parameter on an unknown name, a wrong type, a value out
-    of range, malformed YAML or a missing file. `namespace` is the graph's ("" for the root); None matches the
-    file's entries by node name in any namespace (offline, there is no graph)."""
-    base = base or PipelineConfig()
+    of range, two feature rates, malformed YAML or a missing file. `namespace` is the graph's ("" for the root);
+    None matches the file's entries by node name in any namespace (offline, there is no graph)."""
+    base = base or FrontEndConfig()
     overrides = node_parameters(path, namespace)
-    sections = {f.name for f in dataclasses.fields(base)}
     changes: dict[str, Any] = {}
-    for node, stages in STAGES.items():
+    for node, sections in NODE_SECTIONS.items():
         values = overrides.get(node, {})
-        for prefix, config_type in stages:
+        for prefix in sections:
             mine = {name[len(prefix) + 1:]: v for name, v in values.items() if name.startswith(prefix + ".")}
-            current = getattr(base, prefix) if prefix in sections else config_type()
             try:
-                built = dataclasses.replace(current, **mine)  # the stage's own validation, as the node's
+                changes[prefix] = dataclasses.replace(getattr(base, prefix), **mine)  # the stage's own validation
             except ConfigError as err:
                 raise ParamsFileError(f"{path}: {prefix}.{str(err).rstrip('.')} (the {node} node refuses "
                                       "it)") from None
-            if prefix in sections:
-                changes[prefix] = built
+    rates = {node: overrides.get(node, {}).get(FEATURE_RATE, base.flow.feature_rate_hz) for node in RATE_READERS}
+    (flow_node, flow_rate), (segmentation_node, segmentation_rate) = rates.items()
+    if flow_rate != segmentation_rate:
+        raise ParamsFileError(f"{path}: {FEATURE_RATE} is {flow_rate} for {flow_node} but {segmentation_rate} for "
+                              f"{segmentation_node}, which takes the period of V(t) from it; set it once, under /**")
+    if flow_rate != base.flow.feature_rate_hz:
+        changes["segmentation"] = dataclasses.replace(changes["segmentation"], sample_period_s=1.0 / flow_rate)
     return dataclasses.replace(base, **changes)
 
 
 def node_parameters(path: Path, namespace: str | None = None) -> dict[str, dict[str, Any]]:
     """node -> {parameter: value} the file gives it, names and types checked, later entries winning as in rcl
-    (values are checked against the stages' ranges by read_pipeline_config)."""
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ParamsFileError(f"{path}: no such parameter file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ParamsFileError(f"{path}: cannot be read as a parameter file ({err})") from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise ParamsFileError(f"{path}: not valid YAML{where} ({problem})") from None
+    (values are checked against the stages' ranges by read_front_end). An entry for a node's former name (see
+    FORMER_NAMES) is read as one for its current name, as the nodes read it."""
+    document = _load(path)
     if not isinstance(document, dict) or not document:
         raise ParamsFileError(f"{path}: holds no node entries; a ROS 2 parameter file looks like "
-                              f"'velocity: {{ros__parameters: {{region.magnitude_threshold: 6.0}}}}'")
+                              f"'carefulness_velocity: {{ros__parameters: {{region.magnitude_threshold: 6.0}}}}'")
     out: dict[str, dict[str, Any]] = {}
-    for pattern, parameters in _entries(path, document, []):
+    for written, parameters in _entries(path, document, []):
+        pattern = [*written[:-1], FORMER_NAMES.get(written[-1], written[-1])]
         if not any(fnmatch.fnmatchcase(n, pattern[-1]) for n in NODES):
             raise ParamsFileError(f"{path}: '{'/'.join(pattern)}' names no node of the graph "
                                   f"({', '.join(NODES)})")
         # an entry for another namespace is for another graph: the nodes ignore it, and so does this
         nodes = [n for n in NODES if _matches(pattern, n, namespace)]
         for name, value in parameters.items():
+            if name == SAMPLE_PERIOD:
+                raise ParamsFileError(f"{path}: {SAMPLE_PERIOD} is no longer a parameter: the segmentation node "
+                                      f"takes the period of V(t) from {FEATURE_RATE} (1/15 s at 15 Hz); remove the "
+                                      f"line, and set {FEATURE_RATE} under /** to change the rate")
             declared = [n for n in nodes if name in _declared(n)]
             if nodes and not declared:
                 raise ParamsFileError(_unknown(path, name, nodes))
@@ -102,6 +108,89 @@ def node_parameters(path: Path, namespace: str | None = None) -> dict[str, dict[
                 _check_type(path, node, name, value, _declared(node)[name])
                 out.setdefault(node, {})[name] = value
     return out
+
+
+def with_current_names(path: Path, directory: Path) -> tuple[Path, list[str]]:
+    """(`path`, []) when the file uses only current node names; else (a copy written into `directory` that uses
+    the current ones, the former names it used). Only the names change: comments, layout and every value's text
+    stay as they are, so rcl reads the same types. ParamsFileError on a missing file or malformed YAML."""
+    text = _read(path)
+    keys = _former_keys(path, text)
+    if not keys:
+        return path, []
+    for old, start, end in sorted(keys, key=lambda k: k[1], reverse=True):
+        written = text[start:end]
+        at = written.rfind(old)
+        text = text[:start] + written[:at] + FORMER_NAMES[old] + written[at + len(old):] + text[end:]
+    directory.mkdir(parents=True, exist_ok=True)
+    copy = directory / path.name
+    copy.write_text(text)
+    return copy, list(dict.fromkeys(old for old, _start, _end in keys))
+
+
+def former_names_warning(path: Path, names: list[str]) -> str:
+    """One line telling the user that `names` in `path` were read as the nodes' current names."""
+    renamed = ", ".join(f"{old} as {FORMER_NAMES[old]}" for old in names)
+    return (f"{path} addresses nodes by their former names; read {renamed} (rename the entries to silence this "
+            "warning)")
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise ParamsFileError(f"{path}: no such parameter file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ParamsFileError(f"{path}: cannot be read as a parameter file ({err})") from None
+
+
+def _yaml_error(path: Path, err: yaml.YAMLError) -> ParamsFileError:
+    mark = getattr(err, "problem_mark", None)
+    where = f" at line {mark.line + 1}" if mark is not None else ""
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    return ParamsFileError(f"{path}: not valid YAML{where} ({problem})")
+
+
+class _RclLoader(yaml.SafeLoader):
+    """YAML as rcl types it: also 1e3 and 4e-1 are doubles (YAML 1.1, and so PyYAML, reads them as strings)."""
+
+
+_RclLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def _load(path: Path) -> Any:
+    try:
+        return yaml.load(_read(path), Loader=_RclLoader)  # a SafeLoader
+    except yaml.YAMLError as err:
+        raise _yaml_error(path, err) from None
+
+
+def _former_keys(path: Path, text: str) -> list[tuple[str, int, int]]:
+    """(former name, start, end of the key's text) of every node entry (a key holding ros__parameters) whose last
+    name token is a former node name."""
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError as err:
+        raise _yaml_error(path, err) from None
+    found: list[tuple[str, int, int]] = []
+
+    def walk(node: Any) -> None:
+        if not isinstance(node, yaml.MappingNode):
+            return
+        for key, value in node.value:
+            if not isinstance(key, yaml.ScalarNode) or key.value == PARAMETERS:
+                continue
+            last = str(key.value).rstrip("/").rpartition("/")[2]
+            holds_parameters = isinstance(value, yaml.MappingNode) and any(
+                isinstance(k, yaml.ScalarNode) and k.value == PARAMETERS for k, _v in value.value)
+            if holds_parameters and last in FORMER_NAMES:
+                found.append((last, key.start_mark.index, key.end_mark.index))
+            walk(value)
+
+    walk(root)
+    return found
 
 
 def _entries(path: Path, tree: dict[Any, Any], prefix: list[str]) -> list[tuple[list[str], dict[str, Any]]]:
@@ -156,9 +245,12 @@ def _match_tokens(pattern: list[str], fqn: list[str]) -> bool:
 def _declared(node: str) -> dict[str, Any]:
     """Every parameter the node declares, with its default."""
     names = {**EVERY_NODE, **PLAIN[node]}
-    for prefix, config_type in STAGES.get(node, ()):
-        defaults = config_type()
+    for prefix in NODE_SECTIONS.get(node, ()):
+        defaults = SECTION_TYPES[prefix]()
         names.update({f"{prefix}.{f.name}": getattr(defaults, f.name) for f in dataclasses.fields(defaults)})
+    if node in RATE_READERS:
+        names[FEATURE_RATE] = SECTION_TYPES["flow"]().feature_rate_hz
+    names.pop(SAMPLE_PERIOD, None)
     return names
 
 
@@ -183,62 +275,3 @@ def _check_type(path: Path, node: str, name: str, value: Any, default: Any) -> N
         type(value) is int else ""
     raise ParamsFileError(f"{path}: {node}'s {name} must be {_TYPE_NAMES.get(expected, expected.__name__)}, "
                           f"not {value!r}{hint}")
-
-
-def config_to_dict(config: PipelineConfig) -> dict[str, dict[str, Any]]:
-    """{section: {field: value}}, as a model card records the front end."""
-    return dataclasses.asdict(config)
-
-
-def config_from_dict(data: dict[str, Any], base: PipelineConfig) -> PipelineConfig:
-    """`base` with the fields config_to_dict wrote; fields this version no longer has are ignored, fields it has
-    gained keep base's value. ValueError (ConfigError) on a malformed or invalid entry."""
-    changes = {}
-    for f in dataclasses.fields(base):
-        section = data.get(f.name, {})
-        if not isinstance(section, dict):
-            raise ValueError(f"{f.name} is not an object")
-        current = getattr(base, f.name)
-        known = {g.name for g in dataclasses.fields(current)}
-        try:
-            changes[f.name] = dataclasses.replace(current, **{k: v for k, v in section.items() if k in known})
-        except ConfigError as err:
-            raise ConfigError(f"{f.name}.{err}") from None
-    return dataclasses.replace(base, **changes)
-
-
-# Fields added after models were first released, with the value every card written before them was trained on
-# (a card that lacks one read the features its way, not with the new default)
-BEFORE_FIELD = {"flow": {"brightness_model": "gain"},
-                "region": {"reversal_test": False, "follow_radius": 0.0, "follow_window": 0.0},
-                "segmentation": {"follow_fallback": False, "follow_span_s": 0.0}}
-# Parameters that change nothing unless the region follows the hand (region.follow_radius > 0): without it the
-# velocity node's two series are the same
-ONLY_WHILE_FOLLOWING = ("region.follow_window", "segmentation.follow_fallback", "segmentation.follow_span_s")
-
-
-def card_front_end(features: dict[str, Any]) -> PipelineConfig:
-    """The front end a model card's `features` section records: its `pipeline` dict over the named front end
-    (cards without it: that front end, `front_end`, default paper, with the card's flow method)."""
-    base = front_end(str(features.get("front_end", "paper")), str(features.get("flow_method", "farneback")))
-    recorded = features.get("pipeline")
-    if recorded is None:
-        return base
-    recorded = {k: dict(v) if isinstance(v, dict) else v for k, v in recorded.items()}
-    for section, olds in BEFORE_FIELD.items():
-        if isinstance(recorded.get(section), dict):
-            recorded[section] = olds | recorded[section]
-    return config_from_dict(recorded, base)
-
-
-def differences(a: PipelineConfig, b: PipelineConfig) -> list[tuple[str, Any, Any]]:
-    """(parameter name as the nodes declare it, value in a, value in b) for every field that differs (those of
-    ONLY_WHILE_FOLLOWING not, when neither follows the hand)."""
-    out = []
-    for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        out += [(f"{f.name}.{g.name}", getattr(x, g.name), getattr(y, g.name)) for g in dataclasses.fields(x)
-                if getattr(x, g.name) != getattr(y, g.name)]
-    if a.region.follow_radius == 0 and b.region.follow_radius == 0:
-        out = [d for d in out if d[0] not in ONLY_WHILE_FOLLOWING]
-    return out

@@ -1,4 +1,4 @@
-"""camera_source node: a bag played in real time (rate, loop) or the live synthetic iCub-eye stream."""
+"""carefulness_camera_source node: a bag played in real time (rate, loop) or the live synthetic iCub-eye stream."""
 
 from __future__ import annotations
 
@@ -14,12 +14,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from carefulness_ros.core.annotations import kind_code, label_code
-from carefulness_ros.core.synth.scene import SCENARIOS
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import to_time
 from carefulness_ros.ros.diagnostics import StageMonitor
+from carefulness_ros.ros.graph import CAMERA_TOPIC
 from carefulness_ros.ros.params import declare
 from carefulness_ros.ros.spin import StartupError, main_for
+from carefulness_ros.synth.scene import SCENARIOS
 
 MAX_CATCH_UP_FRAMES = 15  # a stall longer than this (half a second at 30 fps) skips frames instead
 # The next synthetic session (its plan and its rendered scene) is built this long before it starts, on a
@@ -31,7 +32,7 @@ class CameraSourceNode(Node):
     """Publishes camera/image_raw (or .../compressed), camera/camera_info and ground_truth/movements."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("camera_source", **kwargs)
+        super().__init__("carefulness_camera_source", **kwargs)
         self._source = declare(self, "source", "synthetic", "What to publish: synthetic (the iCub-eye stream) "
                                "or bag", choices=("synthetic", "bag"))
         self._fps = declare(self, "fps", 30.0, "Synthetic camera rate [Hz]", low=1.0, high=120.0)
@@ -45,8 +46,8 @@ class CameraSourceNode(Node):
         self._restamp = declare(self, "restamp", True, "Stamp bag frames with the current time (keeps the "
                                 "original spacing), so latency at subscribers is meaningful")
         self._frame_id = declare(self, "frame_id", "camera_optical_frame", "frame_id of the images")
-        self._image_pub = (self.create_publisher(CompressedImage, "camera/image_raw/compressed", qos.CAMERA_OUT)
-                           if self._compressed else self.create_publisher(Image, "camera/image_raw", qos.CAMERA_OUT))
+        self._image_pub = (self.create_publisher(CompressedImage, qos.camera_topic(self, "compressed"), qos.CAMERA_OUT)
+                           if self._compressed else self.create_publisher(Image, CAMERA_TOPIC, qos.CAMERA_OUT))
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", qos.CAMERA_OUT)
         self._gt_pub = self.create_publisher(MovementAnnotation, "ground_truth/movements", qos.LABELS)
         self._published = 0
@@ -62,7 +63,7 @@ class CameraSourceNode(Node):
 
     # synthetic ---------------------------------------------------------------------------------------
     def _start_synthetic(self, scenario: str, seed: int) -> None:
-        from carefulness_ros.core.synth.session import SessionRenderer, plan_session, scenario_sessions
+        from carefulness_ros.synth.session import SessionRenderer, plan_session, scenario_sessions
 
         self._session_index = 0
         self._plan_factory = lambda i: plan_session(scenario, scenario_sessions(scenario, i + 1, seed)[i].subject,

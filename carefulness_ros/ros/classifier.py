@@ -1,4 +1,4 @@
-"""classifier node: movements in, C/NC labels out on carefulness/labels; provisional ones on early_labels.
+"""carefulness_classifier node: movements in, C/NC labels out (final on labels, provisional on early_labels).
 
 A finished movement (carefulness/segments) gets its final label first, with nothing else in its way. The
 open movement's prefixes (carefulness/open_segment, timed by the segmentation node) get PROVISIONAL labels
@@ -28,11 +28,12 @@ MAX_SAMPLES = 15 * 600  # ten minutes at 15 Hz: longer "movements" are not ours 
 
 class ClassifierNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("classifier", **kwargs)
+        super().__init__("carefulness_classifier", **kwargs)
         import torch
 
         from carefulness_ros.ml.errors import ModelError
-        from carefulness_ros.ml.infer import DEFAULT_MODEL, CarefulnessClassifier
+        from carefulness_ros.ml.infer import CarefulnessClassifier
+        from carefulness_ros.ml.shipped import DEFAULT_MODEL
 
         torch.set_num_threads(1)
         path = declare(self, "model", str(DEFAULT_MODEL), "Model path prefix (NAME for NAME.safetensors + "
@@ -54,7 +55,8 @@ class ClassifierNode(Node):
                                                                   **self._early_counts})
         self._classifier.predict_batch([np.ones(15, np.float32)])  # warm up so the first label is as fast as the rest
         self.get_logger().info(f"model {self._classifier.name} ({self._classifier.short_hash}) ready; it expects "
-                               f"{self._classifier.model.flow_method} flow (optical_flow's flow.method)")
+                               f"{self._classifier.model.flow_method} flow (flow.method of "
+                               "carefulness_optical_flow)")
 
     def _on_segment(self, msg: MotionSegment) -> None:
         t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""optical_flow node: camera images in (raw or compressed), dense flow in px/s out at 15 Hz."""
+"""carefulness_optical_flow node: camera images in (raw or compressed), dense flow in px/s out at 15 Hz."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from carefulness_ros.io.images import message_to_gray, stamp_ns
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.convert import flow_to_msg
 from carefulness_ros.ros.diagnostics import StageMonitor
+from carefulness_ros.ros.graph import RELIABILITIES, TRANSPORTS
 from carefulness_ros.ros.params import StageParameters, declare
 from carefulness_ros.ros.spin import main_for
 
@@ -28,6 +29,8 @@ from carefulness_ros.ros.spin import main_for
 # a 160 ms stall upstream followed by 5 frames within 20 ms, 3 of them kept. Four absorb a stall of about
 # a quarter of a second; the worker then catches up at about twice real time.
 PENDING_FRAMES = 4
+# With no camera frame yet after this long, the node looks for the camera on the other transport and says so.
+TRANSPORT_HINT_S = 5.0
 
 
 def flow_to_bgr(flow: np.ndarray, full_scale: float = 200.0) -> np.ndarray:
@@ -45,24 +48,30 @@ class OpticalFlowNode(Node):
     """Newest frame wins: frames arriving while one is being processed replace it, and are counted."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("optical_flow", **kwargs)
-        transport = declare(self, "image_transport", "auto", "Camera input: raw (sensor_msgs/Image on "
-                            "camera/image_raw), compressed (CompressedImage on camera/image_raw/compressed) "
-                            "or auto (both)", choices=("auto", "raw", "compressed"))
+        super().__init__("carefulness_optical_flow", **kwargs)
+        transport = declare(self, "image_transport", "raw", "How camera images arrive, as image_transport names it: "
+                            "raw (sensor_msgs/Image on camera/image_raw) or compressed (CompressedImage on "
+                            "camera/image_raw/compressed); remap camera/image_raw to move both",
+                            choices=TRANSPORTS, former={"auto": "raw"})
+        reliability = declare(self, "camera_reliability", "best_effort", "QoS reliability of the camera "
+                              "subscription: best_effort (camera drivers' default; a reliable driver serves it too) or "
+                              "reliable (large frames a reliable driver resends instead of losing them; a best-effort "
+                              "driver serves nothing to it)", choices=RELIABILITIES)
         self._frame_id = declare(self, "frame_id", "", "frame_id of the outputs (empty: the camera's)")
         depth = declare(self, "camera_queue_depth", 1, "Camera frames the subscription holds while this node is "
-                        "busy (best effort either way): 1, live, keeps only the newest; through-ROS evaluation "
-                        "sets 10, so that a loaded machine does not lose frames a recorded bag holds", low=1, high=100)
-        self._params = StageParameters(self, FlowConfig, "flow", on_change=self._rebuild)
+                        "busy: 1, live, keeps only the newest; through-ROS evaluation sets 10, so that a loaded "
+                        "machine does not lose frames a recorded bag holds", low=1, high=100)
+        self._params = StageParameters(self, FlowConfig, "flow", on_change=self._rebuild,
+                                       read_only=("feature_rate_hz",))  # the segmentation node reads it at start-up
         self._stage = OpticalFlowStage(self._params.config)
         self._counters = {"frames": 0, "dropped_superseded": 0, "invalid_images": 0, "errors": 0}
         self._pub = self.create_publisher(FlowField, "carefulness/flow", qos.STAGE)
         self._debug = self.create_publisher(Image, "carefulness/debug/flow_image", qos.DEBUG)
-        if transport in ("auto", "raw"):
-            self.create_subscription(Image, "camera/image_raw", self._on_image, qos.camera_in(depth))
-        if transport in ("auto", "compressed"):
-            self.create_subscription(CompressedImage, "camera/image_raw/compressed", self._on_image,
-                                     qos.camera_in(depth))
+        self._transport = transport
+        self._camera = qos.camera_topic(self, transport)
+        self.create_subscription(Image if transport == "raw" else CompressedImage, self._camera, self._on_image,
+                                 qos.camera_in(depth, reliability))
+        self._hint_timer = self.create_timer(TRANSPORT_HINT_S, self._hint_transport)
         self._monitor = StageMonitor(self, "optical flow", self._all_counters)
         self._lock = threading.Condition()
         # kept frames waiting for the worker (see PENDING_FRAMES); beyond that the oldest is dropped
@@ -73,6 +82,16 @@ class OpticalFlowNode(Node):
 
     def _all_counters(self) -> dict[str, int]:
         return {**self._counters, **{f"stage_{k}": v for k, v in dataclasses.asdict(self._stage.counters).items()}}
+
+    def _hint_transport(self) -> None:
+        if self._counters["frames"]:
+            self._hint_timer.cancel()
+            return
+        other = next(t for t in TRANSPORTS if t != self._transport)
+        elsewhere = qos.camera_topic(self, other)
+        if self.count_publishers(self._camera) == 0 and self.count_publishers(elsewhere) > 0:
+            self._monitor.warn("transport", f"no camera images: nothing publishes {self._camera}, but {elsewhere} "
+                               f"has a publisher; set image_transport: {other}", period_s=30.0)
 
     def _rebuild(self, config: FlowConfig) -> None:
         with self._lock:

@@ -1,6 +1,8 @@
-"""QoS profiles, named once: best-effort sensor data for the camera, reliable downstream."""
+"""QoS profiles, named once (best-effort sensor data for the camera, reliable downstream), and the camera topics."""
 
 from __future__ import annotations
+
+from typing import Any
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -10,11 +12,24 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from carefulness_ros.ros.graph import CAMERA_TOPIC, RELIABILITIES
 
-def camera_in(depth: int = 1) -> QoSProfile:
-    """Camera input: what camera drivers publish (best effort), holding `depth` frames that arrive while the
-    node's callback is busy."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
+# camera_reliability parameter values
+CAMERA_RELIABILITY = dict(zip(RELIABILITIES, (ReliabilityPolicy.BEST_EFFORT, ReliabilityPolicy.RELIABLE), strict=True))
+
+
+def camera_topic(node: Any, transport: str) -> str:
+    """The topic `transport` uses for the node's camera: the base topic (remapped) or a sub-topic of it."""
+    base = node.resolve_topic_name(CAMERA_TOPIC)
+    return base if transport == "raw" else f"{base.rstrip('/')}/{transport}"
+
+
+def camera_in(depth: int = 1, reliability: str = "best_effort") -> QoSProfile:
+    """Camera input, holding `depth` frames that arrive while the node's callback is busy: best effort, what camera
+    drivers publish (and a reliable publisher serves too), or reliable, for a driver that publishes large frames
+    reliably (their fragments are then resent instead of the frame being lost; a best-effort driver serves
+    nothing to it)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=CAMERA_RELIABILITY[reliability],
                       durability=DurabilityPolicy.VOLATILE)
 
 

@@ -1,4 +1,4 @@
-"""velocity node: flow fields in, tangential velocity V(t) of the moving region out."""
+"""carefulness_velocity node: flow fields in, tangential velocity V(t) of the moving region out."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from carefulness_ros.ros.spin import main_for
 
 class VelocityNode(Node):
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("velocity", **kwargs)
+        super().__init__("carefulness_velocity", **kwargs)
         self._params = StageParameters(self, RegionConfig, "region", on_change=self._rebuild)
         self._stage = VelocityStage(self._params.config)
         self._counters = {"invalid_flows": 0, "backwards_resets": 0}

@@ -17,8 +17,8 @@ def offline_and_through_ros(random_model: Path,
     """The JSON results of `evaluate` on a 20 s Shelves session (2 trials: 4 segments, 36 provisional labels)
     offline and through the ROS graph, run once for the tests that compare them (the final labels and the
     provisional ones): the replay, at half real time, is the suite's longest step."""
-    from carefulness_ros.core.synth.session import scenario_sessions
     from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+    from carefulness_ros.synth.session import scenario_sessions
 
     out = tmp_path_factory.mktemp("through_ros")
     bag = out / "two_trials"
@@ -29,5 +29,6 @@ def offline_and_through_ros(random_model: Path,
     r2 = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(live), "--through-ros",
              "--rate", "0.5")  # half real time, and the camera link holds 10 frames: a loaded machine loses none
     assert r2.returncode == 0, r2.stderr
-    assert "did not reach the optical_flow node" not in r2.stderr, r2.stderr  # else the comparisons cannot hold
+    # else the comparisons cannot hold
+    assert "did not reach the carefulness_optical_flow node" not in r2.stderr, r2.stderr
     return json.loads(offline.read_text()), json.loads(live.read_text())

@@ -15,6 +15,7 @@ from carefulness_msgs.msg import CarefulnessLabel, TangentialVelocity
 
 from carefulness_ros.io.images import time_ns
 from carefulness_ros.ros import qos
+from carefulness_ros.ros.graph import CAMERA_SOURCE, CLASSIFIER, OPTICAL_FLOW
 from carefulness_ros.ros.launcher import ALL_NODES, GraphOptions, Launcher
 from tests.conftest import cli
 from tests.ros.harness import ros
@@ -37,14 +38,14 @@ def test_through_ros_gives_the_labels_of_offline_evaluation(
 
 def _graph(random_model: Path, nodes=ALL_NODES) -> Launcher:
     lines: list[str] = []
-    launcher = Launcher(GraphOptions(nodes=nodes, node_params={"classifier": [("model", str(random_model))],
-                                                               "camera_source": [("seed", "3")]}),
+    launcher = Launcher(GraphOptions(nodes=nodes, node_params={CLASSIFIER: [("model", str(random_model))],
+                                                               CAMERA_SOURCE: [("seed", "3")]}),
                         log=lines.append)
     launcher.lines = lines  # type: ignore[attr-defined]
     return launcher
 
 
-@pytest.mark.parametrize("victim", ["optical_flow", "segmentation", "classifier"])
+@pytest.mark.parametrize("victim", [OPTICAL_FLOW, "carefulness_segmentation", CLASSIFIER])
 def test_a_killed_node_is_restarted_and_labels_resume(random_model: Path, victim: str) -> None:
     launcher = _graph(random_model)
     with ros() as h:
@@ -93,7 +94,7 @@ def test_a_node_that_cannot_start_stops_the_graph_with_a_reason(tmp_path: Path) 
     result = cli("run", "--model", str(tmp_path / "nope"), "--duration", "20", timeout=60)
     assert result.returncode == 1
     assert "nope.json is missing" in result.stdout + result.stderr
-    assert "classifier could not start" in result.stdout + result.stderr
+    assert "carefulness_classifier could not start" in result.stdout + result.stderr
 
 
 def test_a_node_that_cannot_start_stops_the_graph_however_slowly_it_failed(tmp_path: Path, monkeypatch) -> None:
@@ -103,8 +104,8 @@ def test_a_node_that_cannot_start_stops_the_graph_however_slowly_it_failed(tmp_p
 
     monkeypatch.setattr(launcher_module, "STARTUP_WINDOW_S", 0.0)  # every exit is "late"
     lines: list[str] = []
-    graph = Launcher(GraphOptions(nodes=("classifier",),
-                                  node_params={"classifier": [("model", str(tmp_path / "nope"))]}), log=lines.append)
+    graph = Launcher(GraphOptions(nodes=(CLASSIFIER,), node_params={CLASSIFIER: [("model", str(tmp_path / "nope"))]}),
+                     log=lines.append)
     graph.start()
     try:
         deadline = time.monotonic() + 60
@@ -112,7 +113,7 @@ def test_a_node_that_cannot_start_stops_the_graph_however_slowly_it_failed(tmp_p
             time.sleep(0.1)
     finally:
         graph.stop()
-    assert graph.failed == "classifier could not start (exit status 78; its message is above)", lines
+    assert graph.failed == "carefulness_classifier could not start (exit status 78; its message is above)", lines
     assert graph.processes[0].restarts == 0
     assert any("nope.json is missing" in line for line in lines), lines
 

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from carefulness_msgs.msg import CarefulnessLabel, FlowField, MotionSegment, TangentialVelocity
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Image
+from rclpy.qos import ReliabilityPolicy
+from sensor_msgs.msg import CompressedImage, Image
 
 from carefulness_ros.ros import qos
 from carefulness_ros.ros.classifier import ClassifierNode
@@ -88,8 +90,83 @@ def test_the_camera_subscription_keeps_the_newest_frame_unless_told_to_hold_more
         for node, depth in ((live, 1), (held, 10)):  # (the graph API reports no depth: the node's own objects)
             camera = {s.topic_name: (s.qos_profile.depth, s.qos_profile.reliability) for s in node.subscriptions
                       if "camera" in s.topic_name}
-            assert camera == {node.resolve_topic_name(t): (depth, qos.CAMERA_IN.reliability)
-                              for t in ("camera/image_raw", "camera/image_raw/compressed")}
+            assert camera == {node.resolve_topic_name("camera/image_raw"): (depth, qos.CAMERA_IN.reliability)}
+
+
+def _camera(node) -> dict[str, tuple[type, ReliabilityPolicy]]:
+    return {s.topic_name: (s.msg_type, s.qos_profile.reliability) for s in node.subscriptions
+            if "image" in s.topic_name}
+
+
+def test_the_camera_is_a_base_topic_and_a_transport_raw_by_default() -> None:
+    """image_transport's convention: remap the base topic; compressed images are on <base>/compressed. Nothing
+    else is subscribed, so a camera driver does not encode JPEG for nobody."""
+    with ros(["test", "--ros-args", "-r", "camera/image_raw:=/head/image"]) as h:
+        raw = h.add(OpticalFlowNode(context=h.context))
+        compressed = h.add(OpticalFlowNode(context=h.context, namespace="c", parameter_overrides=[
+            Parameter("image_transport", value="compressed"), Parameter("camera_reliability", value="reliable")]))
+        former = h.add(OpticalFlowNode(context=h.context, namespace="f", parameter_overrides=[
+            Parameter("image_transport", value="auto")]))  # the former "both" is read as raw, with a warning
+        assert _camera(raw) == _camera(former) == {"/head/image": (Image, ReliabilityPolicy.BEST_EFFORT)}
+        assert _camera(compressed) == {"/head/image/compressed": (CompressedImage, ReliabilityPolicy.RELIABLE)}
+        # a driver that publishes reliably: a reliable camera subscription gets its frames
+        pub = h.publisher(CompressedImage, "/head/image/compressed", qos.STAGE)
+        msg = CompressedImage(format="jpeg")
+        msg.data = cv2.imencode(".jpg", np.zeros((240, 320), np.uint8))[1].tobytes()
+        for i in range(3):  # one at a time: the link holds only the newest
+            msg.header.stamp = to_time(NS + i * NS // 15)
+            pub.publish(msg)
+            assert h.spin_until(lambda n=i + 1: compressed._counters["frames"] == n, 5.0)
+        assert raw._counters["frames"] == former._counters["frames"] == 0
+
+
+def test_a_camera_on_the_other_transport_is_pointed_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    from carefulness_ros.ros import optical_flow
+
+    monkeypatch.setattr(optical_flow, "TRANSPORT_HINT_S", 0.1)
+    with ros() as h:
+        node = h.add(OpticalFlowNode(context=h.context))
+        warned: list[str] = []
+        node._monitor.warn = lambda key, text, period_s=5.0: warned.append(text)
+        h.probe.create_publisher(CompressedImage, "camera/image_raw/compressed", qos.CAMERA_OUT)
+        assert h.spin_until(lambda: bool(warned), 5.0)
+        assert warned[0] == ("no camera images: nothing publishes /camera/image_raw, but /camera/image_raw/compressed "
+                             "has a publisher; set image_transport: compressed")
+
+
+def test_start_up_parameters_are_read_only() -> None:
+    """`ros2 param set` on a parameter read only at start-up is refused instead of reporting a change it never
+    makes; the stages' other parameters still take effect while the node runs."""
+    with ros() as h:
+        flow = h.add(OpticalFlowNode(context=h.context))
+        segmentation = h.add(SegmentationNode(context=h.context))
+        for node, name, value in ((flow, "image_transport", "compressed"), (flow, "camera_reliability", "reliable"),
+                                  (flow, "camera_queue_depth", 5), (flow, "frame_id", "x"),
+                                  (flow, "flow.feature_rate_hz", 10.0), (segmentation, "flow.feature_rate_hz", 10.0)):
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and result.reason == f"Trying to set a read-only parameter: {name}."
+        assert flow.set_parameters([Parameter("flow.method", value="dis")])[0].successful
+        assert flow._stage.config.method == "dis"
+
+
+def test_the_period_of_v_t_follows_the_feature_rate() -> None:
+    """One value: the segmentation node's period of V(t) is 1 / flow.feature_rate_hz, which it reads as the optical
+    flow node does; V(t) arriving at another rate is pointed out."""
+    with ros() as h:
+        default = h.add(SegmentationNode(context=h.context))
+        assert default._stage.config.sample_period_s == 1.0 / 15.0  # bit for bit the offline default
+        assert not default.has_parameter("segmentation.sample_period_s")
+        node = h.add(SegmentationNode(context=h.context, namespace="ten", parameter_overrides=[
+            Parameter("flow.feature_rate_hz", value=10.0)]))
+        assert node._stage.config.sample_period_s == 0.1
+        warned: list[str] = []
+        node._monitor.warn = lambda key, text, period_s=5.0: warned.append(text)
+        out = h.collect(MotionSegment, "ten/carefulness/segments", qos.STAGE)
+        pub = h.publisher(TangentialVelocity, "ten/carefulness/velocity", qos.STAGE)
+        h.publish_speeds(pub, [0.0] * 5 + [30.0] * 20 + [0.0] * 3)  # at 15 Hz
+        assert h.spin_until(lambda: len(out) == 1)
+        assert out[0].sample_period == pytest.approx(0.1)
+        assert warned and warned[0].startswith("V(t) arrives every 67 ms, but flow.feature_rate_hz here is 10 Hz")
 
 
 def test_a_stalled_flow_worker_loses_no_kept_frame_until_its_queue_is_full() -> None:
@@ -279,7 +356,7 @@ def test_parameters_are_declared_with_descriptions_and_ranges() -> None:
 
 def test_parameters_load_from_a_ros2_yaml_file(tmp_path: Path) -> None:
     params = tmp_path / "params.yaml"
-    params.write_text("segmentation:\n  ros__parameters:\n    segmentation.tau: 9.5\n"
+    params.write_text("carefulness_segmentation:\n  ros__parameters:\n    segmentation.tau: 9.5\n"
                       "    segmentation.end_hold_samples: 2\n")
     with ros(["test", "--ros-args", "--params-file", str(params)]) as h:
         node = h.add(SegmentationNode(context=h.context))
