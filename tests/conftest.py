@@ -48,8 +48,8 @@ def realworld(name: str) -> Path:
 @pytest.fixture(scope="session")
 def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A short synthetic Shelves session (4 trials, ~30 s at 30 fps, raw rgb8, MCAP)."""
-    from carefulness_ros.core.synth.session import scenario_sessions
     from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+    from carefulness_ros.synth.session import scenario_sessions
 
     out = tmp_path_factory.mktemp("bags") / "short_shelves"
     write_sessions(scenario_sessions("shelves", 1, seed=11, trials=4), out, WriteOptions(), progress=False)
@@ -59,8 +59,8 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def four_subjects(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Four synthetic subjects in one bag, two Shelves trials each (the annotation topic names the subject)."""
-    from carefulness_ros.core.synth.session import scenario_sessions
     from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+    from carefulness_ros.synth.session import scenario_sessions
 
     out = tmp_path_factory.mktemp("curve") / "four"
     write_sessions(scenario_sessions("shelves", 4, seed=5, trials=2), out, WriteOptions(), progress=False)
@@ -80,7 +80,8 @@ def random_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A valid model file with untrained weights (for tests that need any loadable model)."""
     import torch
 
-    from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
+    from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
+    from carefulness_ros.ml.recipe import ModelConfig
     from carefulness_ros.ml.store import save_model
 
     torch.manual_seed(0)

@@ -89,30 +89,13 @@ def test_front_end_params_turn_the_default_graph_into_the_named_front_end() -> N
     import yaml
 
     from carefulness_ros.benchmark.front_ends import front_end_params
-    from carefulness_ros.core.pipeline import PipelineConfig, front_end
+    from carefulness_ros.core.front_end import FrontEndConfig, preset
 
     assert front_end_params("default") == {}
     params = front_end_params("paper")
-    rebuilt = PipelineConfig()
-    for node, attr in (("optical_flow", "flow"), ("velocity", "region"), ("segmentation", "segmentation")):
+    rebuilt = FrontEndConfig()
+    for node, attr in (("carefulness_optical_flow", "flow"), ("carefulness_velocity", "region"),
+                       ("carefulness_segmentation", "segmentation")):
         values = {name.split(".", 1)[1]: yaml.safe_load(text) for name, text in params.get(node, [])}
         rebuilt = dataclasses.replace(rebuilt, **{attr: dataclasses.replace(getattr(rebuilt, attr), **values)})
-    assert rebuilt == front_end("paper")
-
-
-def test_region_cost_times_the_reversal_test_off_and_on_over_the_same_flow_fields(short_bag, capsys) -> None:
-    from carefulness_ros.benchmark.region_cost import main
-
-    assert main([str(short_bag), "--samples", "40", "--rounds", "1"]) == 0
-    out = capsys.readouterr().out
-    assert "40 flow fields" in out
-    off, on = (float(x) for x in re.findall(r"(?:off|on) ([0-9.]+) ms", out))
-    assert off > 0 and on > 0  # both variants ran; how their times compare is the benchmark's answer, not a test
-
-
-def test_region_cost_refuses_a_missing_bag_in_one_line(tmp_path, capsys) -> None:
-    from carefulness_ros.benchmark.region_cost import main
-
-    assert main([str(tmp_path / "nothing")]) == 1
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("region_cost: ") and "\n" not in err
+    assert rebuilt == preset("paper")

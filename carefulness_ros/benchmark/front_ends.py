@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import statistics
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -10,32 +9,16 @@ from typing import Any
 
 from carefulness_ros.benchmark.graph import live_run
 from carefulness_ros.benchmark.stats import median_or_none
-from carefulness_ros.core.pipeline import PipelineConfig, front_end
-
-# which node declares which part of the pipeline's configuration, under which prefix
-_NODES = (("optical_flow", "flow", "flow"), ("velocity", "region", "region"),
-          ("segmentation", "segmentation", "segmentation"))
-
-
-def _text(value: Any) -> str:
-    return ("true" if value else "false") if isinstance(value, bool) else str(value)
+from carefulness_ros.core.front_end import node_parameters, preset
+from carefulness_ros.ros.graph import OPTICAL_FLOW
 
 
 def front_end_params(name: str, params_file: Path | None = None) -> dict[str, list[tuple[str, str]]]:
     """The node parameters that turn the default graph into the named front end (with `params_file` over it, the
     file's parameters winning; the file itself goes to the nodes too)."""
-    from carefulness_ros.io.params_file import read_pipeline_config
+    from carefulness_ros.io.params_file import resolve_front_end
 
-    chosen, default = front_end(name), PipelineConfig()
-    if params_file is not None:
-        chosen = read_pipeline_config(params_file, chosen, "")
-    params: dict[str, list[tuple[str, str]]] = {}
-    for node, attr, prefix in _NODES:
-        a, b = getattr(chosen, attr), getattr(default, attr)
-        for f in dataclasses.fields(a):
-            if getattr(a, f.name) != getattr(b, f.name):
-                params.setdefault(node, []).append((f"{prefix}.{f.name}", _text(getattr(a, f.name))))
-    return params
+    return node_parameters(resolve_front_end(preset(name), params_file, None, ""))
 
 
 def split_entry(entry: str, params_file: Path | None = None) -> tuple[str, Path | None]:
@@ -51,7 +34,7 @@ def compare_front_ends(names: Sequence[str], runs: int, seconds: float, load_min
     entries = {name: split_entry(name, params_file) for name in names}
     files = {name: file for name, (_, file) in entries.items()}
     params = {name: front_end_params(front_end, files[name]) for name, (front_end, _) in entries.items()}
-    method = {name: dict(params[name].get("optical_flow", [])).get("flow.method", "farneback") for name in names}
+    method = {name: dict(params[name].get(OPTICAL_FLOW, [])).get("flow.method", "farneback") for name in names}
     out: dict[str, Any] = {name: {"run_medians": [], "end_run_medians": [], "cpu_of_one_core_pipeline": None,
                                   "cpu_by_node": {}} for name in names}
     for i in range(runs):

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from carefulness_ros.benchmark.errors import BenchError
+from carefulness_ros.ros.graph import CAMERA_SOURCE, CLASSIFIER, OPTICAL_FLOW
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -58,12 +59,12 @@ def live_run(seconds: float, model: Path | None, flow_method: str = "farneback",
 
     from carefulness_ros.ros.spin import spinning
 
-    params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("flow.method", flow_method)],
-                                                "camera_source": [("fps", "30.0")]}
+    params: dict[str, list[tuple[str, str]]] = {OPTICAL_FLOW: [("flow.method", flow_method)],
+                                                CAMERA_SOURCE: [("fps", "30.0")]}
     for node_name, values in (node_params or {}).items():
         params.setdefault(node_name, []).extend(values)
     if model is not None:
-        params["classifier"] = [("model", str(model))]
+        params[CLASSIFIER] = [("model", str(model))]
     run = LiveRun()
     with spinning(lambda context: Node("carefulness_bench", context=context), ["bench"]) as node:
         _live_run(node, run, seconds, params, log, params_file)
@@ -77,6 +78,7 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
     from carefulness_ros.io.images import stamp_ns, time_ns
     from carefulness_ros.ros import qos
     from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, GraphOptions, Launcher
+    from carefulness_ros.ros.probe import GraphProbe
 
     def age_ms(msg: Any) -> float:
         return (node.get_clock().now().nanoseconds - stamp_ns(msg.header)) / 1e6
@@ -98,37 +100,23 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
 
     node.create_subscription(TangentialVelocity, "carefulness/velocity", on_velocity, qos.STAGE)
 
-    latest: dict[str, int] = {}  # totals since each node started, from its last /diagnostics message
-
-    def on_diagnostics(msg: Any) -> None:
-        for status in msg.status:
-            for part in ("optical flow", "camera source"):
-                if part in status.name:
-                    counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
-                    latest.update({f"{part}:{k}": v for k, v in counters.items()})
-
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    probe = GraphProbe(node)  # totals since each node started, from its last /diagnostics message
+    stages = ("optical flow", "camera source")
     launcher = Launcher(GraphOptions(nodes=ALL_NODES, node_params=params,
                                      params_file=str(params_file) if params_file else None), log=log)
-    t0 = time.monotonic()
     launcher.start()
     topics = ("camera/image_raw", "carefulness/flow", "carefulness/velocity", "carefulness/segments")
     try:
-        while time.monotonic() - t0 < 60:
-            if launcher.failed:
-                raise BenchError(launcher.failed)
-            if label_sub.get_publisher_count() >= 1 and all(node.count_subscribers(t) >= 1 and
-                                                            node.count_publishers(t) >= 1 for t in topics):
-                run.ready_s = time.monotonic() - t0
-                break
-            time.sleep(0.02)
+        try:
+            run.ready_s = probe.wait_linked(topics, lambda: label_sub.get_publisher_count() >= 1,
+                                            lambda: launcher.failed, 60.0)
+        except TimeoutError as err:
+            raise BenchError(f"the node graph did not come up ({err})") from None
         pids = {p.name: p.process.pid for p in launcher.processes if p.process is not None}
         warm = time.monotonic()
         time.sleep(min(10.0, seconds / 4))  # warm-up excluded from CPU accounting
         start = {n: _proc_times(pid) for n, pid in pids.items()}
-        counters_at_start = dict(latest)
+        counters_at_start = probe.stage_counters(stages)
         stamps.clear()
         run.velocity_latency_ms.clear()
         begin = time.monotonic()
@@ -141,7 +129,7 @@ def _live_run(node: Any, run: LiveRun, seconds: float, params: dict[str, list[tu
         elapsed = time.monotonic() - begin
         end = {n: _proc_times(pid) for n, pid in pids.items()}
         # the window ends here: what arrives while the graph shuts down is not part of it
-        counters_at_end = dict(latest)
+        counters_at_end = probe.stage_counters(stages)
         run.velocity_stamps = list(stamps)
         run.cpu_by_node = {n: (end[n][0] - start[n][0]) / elapsed for n in pids}
         run.cpu_fraction = sum(v for n, v in run.cpu_by_node.items() if n in PIPELINE)
@@ -173,7 +161,7 @@ def soak(minutes: float, model: Path | None, seed: int = 0, log: Callable[[str],
     from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
     from carefulness_ros.ros.spin import spinning
 
-    params = {"classifier": [("model", str(model))]} if model else {}
+    params = {CLASSIFIER: [("model", str(model))]} if model else {}
     launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params,
                                      params_file=str(params_file) if params_file else None), log=lambda s: None)
     with spinning(lambda context: Node("carefulness_soak", context=context), ["soak"]) as node:
@@ -190,10 +178,10 @@ def _soak(node: Any, launcher: Any, minutes: float, seed: int) -> dict[str, Any]
     from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
     from sensor_msgs.msg import Image
 
-    from carefulness_ros.core.synth.session import SessionRenderer, plan_session, scenario_sessions
     from carefulness_ros.io.images import stamp_ns
     from carefulness_ros.ros import qos
     from carefulness_ros.ros.convert import to_time
+    from carefulness_ros.synth.session import SessionRenderer, plan_session, scenario_sessions
 
     segments: list[int] = []
     labels: list[int] = []

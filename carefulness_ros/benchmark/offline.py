@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
 
 
 def offline_throughput(bags: list[Path], workers: int, method: str = "farneback",
-                       config: PipelineConfig | None = None) -> dict[str, float]:
+                       config: FrontEndConfig | None = None) -> dict[str, float]:
     """Real-time factor of the offline stages (`config`, default the defaults, with `method` flow) on `bags` and
     the share of time inside the flow call."""
     from concurrent.futures import ProcessPoolExecutor
@@ -30,13 +30,14 @@ def offline_throughput(bags: list[Path], workers: int, method: str = "farneback"
             "read_share": sum(p["read_s"] for p in parts) / busy}
 
 
-def _profile_bag(bag: Path, method: str, config: PipelineConfig | None = None) -> dict[str, float]:
+def _profile_bag(bag: Path, method: str, config: FrontEndConfig | None = None) -> dict[str, float]:
     import dataclasses
 
     import cv2
 
     from carefulness_ros.core import flow as flow_module
-    from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
+    from carefulness_ros.core.pipeline import FeaturePipeline
     from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader
     from carefulness_ros.io.images import message_to_gray
 
@@ -54,7 +55,7 @@ def _profile_bag(bag: Path, method: str, config: PipelineConfig | None = None) -
     flow_module.cv2.calcOpticalFlowFarneback = timed
     try:
         t_total = time.perf_counter()
-        base = config or PipelineConfig()
+        base = config or FrontEndConfig()
         pipeline = FeaturePipeline(dataclasses.replace(base, flow=dataclasses.replace(base.flow, method=method)))
         if method == "dis":
             dis_calc = pipeline.flow._dis.calc  # type: ignore[union-attr]

@@ -16,12 +16,12 @@ from carefulness_ros.benchmark.offline import inference_ms, offline_throughput
 from carefulness_ros.benchmark.stats import median_or_none, percentile
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
 
 
 def run_bench(runs: int, seconds: float, load_minutes: float, bags: list[Path], workers: int,
               model: Path | None, out_json: Path | None, log: Callable[[str], None] = print,
-              params_file: Path | None = None, config: PipelineConfig | None = None) -> dict[str, Any]:
+              params_file: Path | None = None, config: FrontEndConfig | None = None) -> dict[str, Any]:
     """`params_file` goes to the live graph's nodes; `config` (what the file makes of the defaults) is the
     offline stages' front end, measured with each flow method."""
     results: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]}}

@@ -8,8 +8,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from carefulness_ros.cli.args import positive_float
+from carefulness_ros.cli.args import LIST_RULE, comma_list, positive_float
 from carefulness_ros.cli.front_end_args import add_front_end_arguments
+from carefulness_ros.ros.graph import ALL_NODES
 from carefulness_ros.synth.scene import SCENARIOS
 
 
@@ -28,23 +29,32 @@ def _graph_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_parsers(sub: Any) -> None:
     p = sub.add_parser("run", help="start the node graph on a live camera topic",
-                       description="Start optical_flow, velocity, segmentation and classifier as separate "
-                       "processes (restarted if they die); labels appear on carefulness/labels.")
-    p.add_argument("--image-topic", default="camera/image_raw", help="camera topic (sensor_msgs/Image; its "
-                   "/compressed sibling is used too unless --image-transport says otherwise) (default: %(default)s)")
-    p.add_argument("--image-transport", choices=("auto", "raw", "compressed"), default="auto",
-                   help="raw Image, CompressedImage (give the .../compressed topic), or auto: both "
-                   "(default: %(default)s)")
+                       description="Start carefulness_optical_flow, carefulness_velocity, carefulness_segmentation "
+                       "and carefulness_classifier as separate processes (restarted if they die); labels appear on "
+                       "carefulness/labels. launch_scripts/carefulness.launch.py starts the same graph.")
+    p.add_argument("--image-topic", default="camera/image_raw",
+                   help="the camera's base topic (sensor_msgs/Image; with --image-transport compressed, "
+                   "<base>/compressed is read) (default: %(default)s)")
+    p.add_argument("--image-transport", choices=("raw", "compressed"), default="raw",
+                   help="which transport of the base topic to read (default: %(default)s)")
+    p.add_argument("--camera-reliability", choices=("best_effort", "reliable"), default="best_effort",
+                   help="QoS reliability of the camera subscription; reliable for a driver that publishes "
+                   "reliable frames only (default: %(default)s)")
     p.add_argument("--source", choices=("none", "synthetic", "bag"), default="none",
-                   help="also start a camera_source node (default: none, use your camera)")
-    p.add_argument("--bag", type=Path, default=None, help="bag for --source bag")
+                   help="also start a carefulness_camera_source node (default: none, use your camera)")
+    p.add_argument("--bag", type=Path, default=None, help="bag for --source bag (default: none)")
+    p.add_argument("--nodes", action="extend", type=comma_list(choices=ALL_NODES), default=None, metavar="NODE",
+                   help="start only these nodes, e.g. carefulness_optical_flow on the robot and the others on a "
+                   f"workstation (docs/two_hosts.md); {LIST_RULE} (default: the pipeline, and the camera source "
+                   "with --source)")
     p.add_argument("--duration", type=positive_float, default=None,
                    help="stop after this many seconds (default: run until Ctrl-C)")
     _graph_arguments(p)
     p.set_defaults(func=run_live)
 
     p = sub.add_parser("demo", help="the synthetic iCub-eye stream through the whole graph, labels vs truth",
-                       description="Starts camera_source (synthetic) and the pipeline as separate processes, "
+                       description="Starts carefulness_camera_source (synthetic) and the pipeline as separate "
+                       "processes, "
                        "prints every label beside the ground truth, then a summary.")
     p.add_argument("--duration", type=positive_float, default=None, help="seconds to run (default: until Ctrl-C)")
     p.add_argument("--scenario", choices=SCENARIOS, default="shelves",
@@ -71,6 +81,7 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
     from carefulness_ros.core.front_end import node_parameters as front_end_parameters
     from carefulness_ros.io.params_file import node_parameters
     from carefulness_ros.ml.shipped import DEFAULT_MODEL, model_for
+    from carefulness_ros.ros.graph import CLASSIFIER, OPTICAL_FLOW
     from carefulness_ros.ros.launcher import GraphOptions
 
     remaps = list(extra_remaps)
@@ -88,14 +99,14 @@ def _options(args: argparse.Namespace, nodes: tuple[str, ...], extra_remaps: lis
             node_params.setdefault(node, []).extend(items)
     from_file = node_parameters(args.params, ns) if args.params else {}
     model = args.model
-    if model is None and "model" in from_file.get("classifier", {}):
-        model = Path(from_file["classifier"]["model"])
+    if model is None and "model" in from_file.get(CLASSIFIER, {}):
+        model = Path(from_file[CLASSIFIER]["model"])
     if args.model is not None or args.flow_method or (model is None and config.flow.method != "farneback"):
         # DIS features need the model trained on them: the shipped one unless --model (or the file) says otherwise
         model = model_for(config.flow.method, model)
-        node_params.setdefault("classifier", []).append(("model", str(model)))
+        node_params.setdefault(CLASSIFIER, []).append(("model", str(model)))
     if args.flow_method:
-        node_params.setdefault("optical_flow", []).append(("flow.method", args.flow_method))
+        node_params.setdefault(OPTICAL_FLOW, []).append(("flow.method", args.flow_method))
     _compare_with_model(args.command, model or DEFAULT_MODEL, config)
     return GraphOptions(nodes=nodes, namespace=ns, params_file=str(args.params) if args.params else None,
                         remaps=remaps, node_params=node_params)
@@ -124,28 +135,19 @@ def _default_isolation() -> None:
 
 def run_live(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.errors import UserError
-    from carefulness_ros.ros.launcher import ALL_NODES, PIPELINE, run_graph, run_single_process
+    from carefulness_ros.ros.launcher import live_graph, run_graph, run_single_process
 
-    remaps: list[tuple[str, str]] = []
-    node_params: dict[str, list[tuple[str, str]]] = {"optical_flow": [("image_transport", args.image_transport)]}
-    if args.image_topic != "camera/image_raw":
-        if args.image_transport == "compressed":
-            remaps.append(("camera/image_raw/compressed", args.image_topic))
-        else:
-            remaps += [("camera/image_raw", args.image_topic),
-                       ("camera/image_raw/compressed", args.image_topic.rstrip("/") + "/compressed")]
-    nodes = PIPELINE if args.source == "none" else ALL_NODES
-    if args.source == "bag":
-        if args.bag is None or not args.bag.exists():
-            raise UserError("--source bag needs --bag PATH to an existing bag")
-        node_params["camera_source"] = [("source", "bag"), ("bag", str(args.bag))]
-    elif args.source == "synthetic":
-        node_params["camera_source"] = [("source", "synthetic")]
-    options = _options(args, nodes, remaps, node_params)
+    if args.source == "bag" and (args.bag is None or not args.bag.exists()):
+        raise UserError("--source bag needs --bag PATH to an existing bag")
+    base = live_graph(image_topic=args.image_topic, image_transport=args.image_transport,
+                      camera_reliability=args.camera_reliability, source=args.source,
+                      bag=str(args.bag) if args.bag else None)
+    nodes = tuple(n for n in ALL_NODES if n in args.nodes) if args.nodes else tuple(base.nodes)
+    options = _options(args, nodes, list(base.remaps), {k: list(v) for k, v in base.node_params.items()})
     if args.single_process:
-        return run_single_process(options)
-    print(f"starting {', '.join(nodes)} (Ctrl-C to stop); labels on {options.namespace or ''}/carefulness/labels",
-          flush=True)
+        return run_single_process(options, args.duration)
+    print(f"starting {', '.join(options.nodes)} (Ctrl-C to stop); labels on "
+          f"{options.namespace or ''}/carefulness/labels", flush=True)
     return run_graph(options, args.duration)
 
 
@@ -155,11 +157,12 @@ def run_demo(args: argparse.Namespace) -> int:
     import time
 
     from carefulness_ros.ros.echo import DemoMonitor
-    from carefulness_ros.ros.launcher import ALL_NODES, Launcher
+    from carefulness_ros.ros.graph import ALL_NODES, CAMERA_SOURCE
+    from carefulness_ros.ros.launcher import Launcher
     from carefulness_ros.ros.spin import spinning
 
     _default_isolation()
-    node_params = {"camera_source": [("source", "synthetic"), ("scenario", args.scenario), ("seed", str(args.seed))]}
+    node_params = {CAMERA_SOURCE: [("source", "synthetic"), ("scenario", args.scenario), ("seed", str(args.seed))]}
     options = _options(args, ALL_NODES, [], node_params)
     print(f"demo: synthetic {args.scenario} session through {len(ALL_NODES)} node processes "
           f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "

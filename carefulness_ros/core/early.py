@@ -27,6 +27,7 @@ from carefulness_ros.core.segmentation import (
     Segment,
     SegmentationConfig,
     Segmenter,
+    asymmetry,
     readable_speed,
 )
 
@@ -145,8 +146,7 @@ class EarlyLabeller:
             return []  # overtaken by its own final label (two topics, no order between them): nothing to add
         out = self._supersede(prefix.start_ns, prefix.stamp_ns)
         label, p_careful = self._predict(prefix.speeds)
-        out.append(EarlyLabel(prefix.start_ns, prefix.stamp_ns, label, p_careful,
-                              float(np.argmax(prefix.speeds)) / len(prefix.speeds)))
+        out.append(EarlyLabel(prefix.start_ns, prefix.stamp_ns, label, p_careful, asymmetry(prefix.speeds)))
         self.open_start_ns = prefix.start_ns
         return out
 

@@ -1,4 +1,4 @@
-"""Matching segments to annotated movements and the paper's metrics (NC is the positive class)."""
+"""The paper's metrics of a classification: the confusion matrix and its scores (NC is the positive class)."""
 
 from __future__ import annotations
 
@@ -6,42 +6,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
-from carefulness_ros.core.annotations import Annotation
-
-COVERAGE = 0.5  # a segment detects a transport when it covers at least half of the annotated span
-
-
-def coverage(seg_start: int, seg_end: int, a: Annotation) -> float:
-    overlap = min(seg_end, a.end_ns) - max(seg_start, a.start_ns)
-    return max(0, overlap) / max(1, a.end_ns - a.start_ns)
-
-
-@dataclass(frozen=True)
-class Match:
-    """For each segment, the transport it detects (index into the annotations) or None."""
-
-    segment_to_transport: list[int | None]
-    transport_to_segment: dict[int, int]
-
-
-def match_segments(spans: Sequence[tuple[int, int]], annotations: Sequence[Annotation]) -> Match:
-    """Each transport goes to the segment covering most of it (>= 50%); a segment detects at most one."""
-    seg_to: list[int | None] = [None] * len(spans)
-    tr_to: dict[int, int] = {}
-    candidates = []
-    for ti, a in enumerate(annotations):
-        if not a.is_transport:
-            continue
-        for si, (s, e) in enumerate(spans):
-            c = coverage(s, e, a)
-            if c >= COVERAGE:
-                candidates.append((c, ti, si))
-    for _, ti, si in sorted(candidates, reverse=True):
-        if ti not in tr_to and seg_to[si] is None:
-            tr_to[ti] = si
-            seg_to[si] = ti
-    return Match(seg_to, tr_to)
 
 
 @dataclass(frozen=True)

@@ -42,31 +42,26 @@ class FlowConfig:
                                    1.0, 60.0)
     width: int = field(320, "Width every frame is resized to before flow [px]", 32, 1280)
     height: int = field(240, "Height every frame is resized to before flow [px]", 24, 960)
-    method: str = field("farneback", "Dense optical-flow method", choices=("farneback", "dis"))
-    pyr_scale: float = field(0.5, "Farnebäck pyramid scale", 0.1, 0.9)
-    levels: int = field(3, "Farnebäck pyramid levels", 1, 8)
+    method: str = field("farneback", "Dense optical flow: farneback (the paper's) or dis (several times faster; it "
+                        "needs the model trained on it)", choices=("farneback", "dis"))
+    pyr_scale: float = field(0.5, "Farnebäck: scale between pyramid levels [ratio]", 0.1, 0.9)
+    levels: int = field(3, "Farnebäck: pyramid levels [levels]", 1, 8)
     winsize: int = field(15, "Farnebäck averaging window [px]", 3, 63)
-    iterations: int = field(3, "Farnebäck iterations per pyramid level", 1, 20)
-    poly_n: int = field(5, "Farnebäck pixel neighbourhood for the polynomial expansion", 3, 9)
-    poly_sigma: float = field(1.2, "Farnebäck Gaussian sigma of the polynomial expansion", 0.5, 3.0)
+    iterations: int = field(3, "Farnebäck: iterations per pyramid level [iterations]", 1, 20)
+    poly_n: int = field(5, "Farnebäck: neighbourhood of the polynomial expansion [px]", 3, 9)
+    poly_sigma: float = field(1.2, "Farnebäck: Gaussian sigma of the polynomial expansion [px]", 0.5, 3.0)
     dis_preset: str = field("fast", "DIS preset when method is dis", choices=("ultrafast", "fast", "medium"))
     max_pair_gap_s: float = field(0.5, "Frames further apart than this are not differenced; the later one "
                                   "starts a new pair (camera gap) [s]", 0.05, 10.0)
     decimation_tolerance: float = field(0.25, "A frame is kept when it arrives no earlier than this fraction "
-                                        "of a period before the next 15 Hz tick (absorbs jitter)", 0.0, 0.5)
+                                        "of a period before the next feature tick, absorbing jitter [periods]",
+                                        0.0, 0.5)
     brightness_compensation: bool = field(True, "Map the earlier frame of each pair onto the later one's "
-                                          "brightness before flow (exposure and white-balance flicker, lighting "
-                                          "drift; brightness_model says how); false is the paper's front end")
-    brightness_model: str = field(
-        "tone", "How brightness_compensation maps the earlier frame: tone (a monotone tone curve fitted on each "
-        "pair: the median grey level of each band of earlier levels goes to the median of the same pixels' later "
-        "levels, departing from the global gain by at most the size of the global change; follows cameras whose "
-        "bright colours clip in one channel or whose tone curve bends when the exposure changes) or gain (one "
-        "global gain from the mean brightness)", choices=("tone", "gain"))
+                                          "brightness by a tone curve fitted on the pair (exposure and lighting "
+                                          "changes); false is the paper's front end")
     change_gate: float = field(8.0, "Keep flow only where the smoothed frame difference exceeds this many robust "
-                               "noise deviations of it (silences flow that no intensity change supports: noise "
-                               "along still straight edges, compression); 0 disables (the paper's front end)",
-                               0.0, 50.0)
+                               "noise deviations, so still edges and compression give no flow; 0 disables it "
+                               "(the paper's front end) [deviations]", 0.0, 50.0)
     change_blur: int = field(5, "Side of the box filter that smooths the frame difference before the change gate "
                              "[px]", 1, 11)
     change_dilation: int = field(7, "The change mask is dilated by this square before it gates the flow, so "
@@ -281,10 +276,7 @@ class OpticalFlowStage:
             self.counters.gaps += 1
             return None
         if self.config.brightness_compensation:
-            if self.config.brightness_model == "tone":
-                previous = match_tone(previous, gray)
-            else:
-                previous = match_brightness(previous, gray)
+            previous = match_tone(previous, gray)
         flow = self._flow(previous, gray)
         if self._gate is not None:  # flow where nothing changed is zeroed (bitwise: 0.3 ms, a boolean index 2.7)
             flow = cv2.bitwise_and(flow, flow, mask=self._gate.mask(previous, gray))

@@ -1,14 +1,9 @@
 """Scoring a front end against ground truth: found movements, their boundaries, and what they keep of C/NC.
 
 Pure numpy, so the same numbers come from any bag with annotations (and, where known, the hand's true image
-speed). Rules, stated once:
+speed). Detected, split, merged and false segments follow core.matching; besides:
 
-- a transport is *detected* when one segment covers at least half of its annotated span (the rule training
-  uses to pair segments with transports);
-- it is *split* when two or more segments each cover at least a fifth of it;
-- its segment is *merged* when that segment also covers at least half of another annotated movement;
-- a *false* segment overlaps no annotated movement at all; rest time is the time outside every annotated
-  movement, so false segments are counted per 10 minutes of rest;
+- rest time is the time outside every annotated movement, so false segments are counted per 10 minutes of rest;
 - start and end errors are segment minus annotation, for detected transports;
 - the separability ceiling is a leave-one-subject-out logistic regression on three numbers per detected
   transport (duration, path length, time of the speed peak): how much C/NC information a V(t) keeps,
@@ -18,82 +13,13 @@ speed). Rules, stated once:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.flow import NS_PER_S
-
-DETECT_COVER = 0.5
-SPLIT_COVER = 0.2
-MERGE_COVER = 0.5
-
-
-@dataclass(frozen=True)
-class Span:
-    """A segment as the scorer sees it: its bounds and its V(t) samples."""
-
-    start_ns: int
-    end_ns: int
-    speeds: np.ndarray
-    sample_period_s: float = 1.0 / 15.0
-
-    @property
-    def duration_s(self) -> float:
-        return (self.end_ns - self.start_ns) / NS_PER_S
-
-
-@dataclass(frozen=True)
-class TransportMatch:
-    """What the front end made of one annotated transport."""
-
-    annotation: Annotation
-    segment: Span | None  # the segment covering most of it, when it covers at least half
-    pieces: int  # segments covering at least SPLIT_COVER of it
-    merged: bool
-
-    @property
-    def detected(self) -> bool:
-        return self.segment is not None
-
-    @property
-    def start_error_s(self) -> float:
-        assert self.segment is not None
-        return (self.segment.start_ns - self.annotation.start_ns) / NS_PER_S
-
-    @property
-    def end_error_s(self) -> float:
-        assert self.segment is not None
-        return (self.segment.end_ns - self.annotation.end_ns) / NS_PER_S
-
-
-def _overlap(a0: int, a1: int, b0: int, b1: int) -> int:
-    return max(0, min(a1, b1) - max(a0, b0))
-
-
-def match_transports(segments: Sequence[Span], annotations: Sequence[Annotation]) -> list[TransportMatch]:
-    """Pair each annotated transport with the segments that cover it (see the module's rules)."""
-    out = []
-    for a in annotations:
-        if not a.is_transport:
-            continue
-        span = max(1, a.end_ns - a.start_ns)
-        covers = [(s, _overlap(a.start_ns, a.end_ns, s.start_ns, s.end_ns)) for s in segments]
-        pieces = sum(c >= SPLIT_COVER * span for _, c in covers)
-        best = max(covers, key=lambda sc: sc[1], default=None)
-        segment = best[0] if best is not None and best[1] >= DETECT_COVER * span else None
-        merged = segment is not None and any(
-            other is not a and _overlap(other.start_ns, other.end_ns, segment.start_ns, segment.end_ns)
-            >= MERGE_COVER * max(1, other.end_ns - other.start_ns) for other in annotations)
-        out.append(TransportMatch(a, segment, pieces, merged))
-    return out
-
-
-def false_segments(segments: Sequence[Span], annotations: Sequence[Annotation]) -> int:
-    """Segments that overlap no annotated movement."""
-    return sum(not any(_overlap(a.start_ns, a.end_ns, s.start_ns, s.end_ns) > 0 for a in annotations)
-               for s in segments)
+from carefulness_ros.core.matching import TransportMatch
+from carefulness_ros.core.segmentation import Segment
 
 
 def rest_seconds(annotations: Sequence[Annotation], start_ns: int, end_ns: int) -> float:
@@ -108,12 +34,12 @@ def rest_seconds(annotations: Sequence[Annotation], start_ns: int, end_ns: int) 
     return max(0, end_ns - start_ns - busy) / NS_PER_S
 
 
-def kinematic_features(span: Span) -> np.ndarray:
-    """Duration [s], path length [px] and time of the speed peak [fraction] of one segment."""
-    v = np.asarray(span.speeds, float)
+def kinematic_features(segment: Segment) -> np.ndarray:
+    """Duration MD [s], path length [px] and time of the speed peak AD/MD [fraction] of one segment."""
+    v = np.asarray(segment.speeds, float)
     if not len(v):
-        return np.array([span.duration_s, 0.0, 0.0])
-    return np.array([span.duration_s, float(v.sum()) * span.sample_period_s, float(np.argmax(v)) / len(v)])
+        return np.array([segment.duration_s, 0.0, 0.0])
+    return np.array([segment.duration_s, float(v.sum()) * segment.sample_period_s, segment.asymmetry])
 
 
 def _fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-2, iterations: int = 50) -> np.ndarray:
@@ -163,7 +89,7 @@ def logistic_predict(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarra
     return np.asarray(w[0] + ((test_x - mu) / sd) @ w[1:] > 0)
 
 
-def median_duration_ratio(matches: Sequence[TransportMatch]) -> float | None:
+def median_duration_ratio(matches: Sequence[TransportMatch[Segment]]) -> float | None:
     """Median duration of careful over not-careful transports' segments (MD ratio), None without both."""
     c = [m.segment.duration_s for m in matches if m.segment is not None and m.annotation.label == "C"]
     nc = [m.segment.duration_s for m in matches if m.segment is not None and m.annotation.label == "NC"]

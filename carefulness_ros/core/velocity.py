@@ -20,49 +20,35 @@ FOLLOW_SETTLE_SAMPLES = 3
 
 @dataclass(frozen=True)
 class RegionConfig:
-    """How the moving region is cut out of the flow field (defaults measured; README 'The front end')."""
+    """How the moving region is cut out of the flow field (docs/front_end.md explains each part)."""
 
     magnitude_threshold: float = field(
         6.0, "A pixel starts to count as moving when its flow magnitude exceeds this [px/s]", 0.0, 10000.0)
     release_threshold: float = field(
-        3.0, "While the previous sample had a moving region, pixels above this count [px/s] (hysteresis "
-        "that keeps slow decelerations; set equal to magnitude_threshold to disable)", 0.0, 10000.0)
+        3.0, "While the previous sample had a moving region, pixels above this count (hysteresis that keeps slow "
+        "decelerations); equal to magnitude_threshold disables it [px/s]", 0.0, 10000.0)
     opening_kernel: int = field(
-        5, "Side of the square morphological opening that removes noise speckles [px]; 0 disables", 0, 31)
+        5, "Side of the square morphological opening that removes noise speckles; 0 disables it [px]", 0, 31)
     min_component_area: int = field(
         150, "Connected moving blobs smaller than this are dropped as noise [px]", 0, 76800)
     min_area_fraction: float = field(
-        0.001, "Below this fraction of the image moving, the scene is at rest", 0.0, 1.0)
+        0.001, "Below this fraction of the image moving, the scene is at rest [fraction]", 0.0, 1.0)
     region_speed: str = field(
-        "quantile", "How the region's speed is read: quantile (that quantile of the flow magnitude over the "
-        "region: follows the fastest part, the hand, and parts moving in opposite directions do not cancel), "
-        "signed (the paper: norm of the signed mean of u, v) or absolute (norm of the mean of |u|, |v|)",
-        choices=("quantile", "signed", "absolute"))
+        "quantile", "How the region's speed is read: quantile (speed_quantile of the flow magnitude over the region, "
+        "which follows the hand) or signed (the paper: the norm of the mean of u, v)",
+        choices=("quantile", "signed"))
     speed_quantile: float = field(
-        0.9, "The quantile of the flow magnitude over the region that region_speed=quantile reads", 0.0, 1.0)
+        0.9, "The quantile of the flow magnitude that region_speed quantile reads [fraction]", 0.0, 1.0)
     reversal_test: bool = field(
-        True, "Drop pixels whose flow points back against their own flow of the previous sample (more than 120 "
-        "degrees apart, both above the threshold): an edge that toggles by a pixel and back, as a resting arm "
-        "does when drawn in whole pixels or re-quantised by strong compression, flickers in place, while a limb "
-        "that moves keeps its direction from one sample to the next (README 'The front end')")
+        True, "Drop pixels whose flow points back against their own flow of the previous sample (over 120 "
+        "degrees): an outline that toggles in place, as a resting arm does under compression, is no movement")
     follow_radius: float = field(
-        30.0, "Follow the hand: keep only the moving blobs whose bounding box comes within this distance [px] of "
-        "the point where the region last moved fastest (updated once it has moved 3 samples in a row; given up "
-        "near the image border), so that "
-        "someone walking by or other motion elsewhere in the room neither holds V(t) above tau at rest nor glues "
-        "movements together; it loses movements that start away from that point (segmentation.follow_fallback "
-        "gives those back); in pixels of the flow image (30 at flow.width 320: scale it with the width); 0 keeps "
-        "every blob, as the every-blob front end does (README 'The front end')", 0.0, 10000.0)
-    follow_window: float = field(
-        0.0, "With follow_radius: of the blobs kept near the followed point, only the pixels within this distance of "
-        "it count [px], so a passer-by's blob that reaches near the hand, or joins the arm's, adds nothing from its "
-        "far part, and the point (where the kept pixels move fastest) moves at most this far in one sample; 0 (the "
-        "default) keeps the near blobs whole; in pixels of the flow image (scale it with flow.width); 60 is the "
-        "measured option: retrain with it (README 'The front end')", 0.0, 10000.0)
+        30.0, "Follow the hand: keep only the moving blobs within this distance of where the region last moved "
+        "fastest, so motion elsewhere (a passer-by) neither holds V(t) up nor glues movements; 0 keeps every blob "
+        "[px of the flow image]", 0.0, 10000.0)
     follow_timeout_s: float = field(
-        3.0, "With follow_radius: after this long with blobs moving only away from the followed point (or a gap "
-        "in the stream this long), the point is given up and every blob is kept until the region moves again "
-        "[s]", 0.0, 3600.0)
+        3.0, "With follow_radius: after this long with blobs moving only away from the followed point, or a gap "
+        "this long, the point is given up and every blob counts until the region moves again [s]", 0.0, 3600.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -225,9 +211,6 @@ class VelocityStage:
         c = self.config
         if c.region_speed == "signed":
             return math.hypot(u, v)
-        if c.region_speed == "absolute":
-            au, av = cv2.mean(np.abs(flow), mask=mask)[:2]
-            return math.hypot(au, av)
         level = self._quantile(self._squared[mask.view(bool)])  # squared magnitudes from moving_region
         if keep_level:
             self._level = level
@@ -259,7 +242,7 @@ class VelocityStage:
         near = (np.hypot(dx, dy) <= c.follow_radius) & kept
         if (near == kept).all():
             self._away_ns = None
-            return self._windowed(mask)
+            return mask
         if not near.any():
             if self._away_ns is None:
                 self._away_ns = stamp_ns
@@ -268,23 +251,7 @@ class VelocityStage:
                 return mask
             return np.zeros_like(mask)
         self._away_ns = None
-        return self._windowed(near.view(np.uint8)[labels])
-
-    def _windowed(self, mask: np.ndarray) -> np.ndarray:
-        """follow_window: the pixels of `mask` within follow_window of the followed point (`mask` itself when they
-        are all of them)."""
-        r = self.config.follow_window
-        if r <= 0 or self.follow is None:
-            return mask
-        fx, fy = self.follow
-        height, width = mask.shape
-        x0, x1 = int(max(0, fx - r)), int(min(width, fx + r + 1))
-        y0, y1 = int(max(0, fy - r)), int(min(height, fy + r + 1))
-        out = np.zeros_like(mask)
-        if x0 < x1 and y0 < y1:
-            ys, xs = np.ogrid[y0:y1, x0:x1]
-            out[y0:y1, x0:x1] = mask[y0:y1, x0:x1] & ((xs - fx) ** 2 + (ys - fy) ** 2 <= r * r).view(np.uint8)
-        return mask if cv2.countNonZero(out) == cv2.countNonZero(mask) else out
+        return near.view(np.uint8)[labels]
 
     def _fastest_point(self, mask: np.ndarray) -> tuple[float, float]:
         """Centroid of the region's pixels moving at least 0.95 times its speed_quantile of the magnitude (0.9

@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from carefulness_ros.core.frontend_score import Span, kinematic_features, logistic_predict
+from carefulness_ros.core.frontend_score import kinematic_features, logistic_predict
+from carefulness_ros.core.segmentation import Segment
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, reliability
-from carefulness_ros.ml.model import ModelConfig
-from carefulness_ros.ml.train import Sample, TrainConfig, sample_logits, split_samples, train
+from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
+from carefulness_ros.ml.train import Sample, sample_logits, split_samples, train
 
 INPUTS = {"pipeline": "pipeline V(t)", "ideal": "ideal V(t) (true image speed)"}
 SAMPLE_PERIOD_S = 1.0 / 15.0
@@ -46,7 +47,7 @@ class Split:
 
 def _kinematics(samples: Sequence[Sample], period_s: float) -> np.ndarray:
     """Duration, path length and peak time per sample, as `carefulness frontend` separability reads a segment."""
-    return np.stack([kinematic_features(Span(0, round(len(s.speeds) * period_s * 1e9), s.speeds, period_s))
+    return np.stack([kinematic_features(Segment(0, round(len(s.speeds) * period_s * 1e9), s.speeds, period_s, 0))
                      for s in samples])
 
 

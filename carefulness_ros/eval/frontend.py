@@ -14,24 +14,20 @@ from typing import Any
 
 import numpy as np
 
+from carefulness_ros.core.front_end import FrontEndConfig
 from carefulness_ros.core.frontend_score import (
-    Span,
-    TransportMatch,
-    false_segments,
     kinematic_features,
-    match_transports,
     median_duration_ratio,
     rest_seconds,
     separability,
     speed_agreement,
 )
-from carefulness_ros.core.pipeline import PipelineConfig
-from carefulness_ros.core.segmentation import Segment
-from carefulness_ros.core.synth.scene import WIDTH
-from carefulness_ros.core.synth.truth import segments_of
+from carefulness_ros.core.matching import TransportMatch, false_segments, match
+from carefulness_ros.core.segmentation import Segment, ThresholdSegmenter
 from carefulness_ros.io.errors import IoError
 from carefulness_ros.io.extract import BagFeatures, extract_many
 from carefulness_ros.io.truth import read_truth, truth_path
+from carefulness_ros.synth.scene import WIDTH
 
 
 @dataclasses.dataclass
@@ -39,11 +35,11 @@ class BagScore:
     """One bag: what the pipeline and the ideal front end found."""
 
     features: BagFeatures
-    pipeline: list[TransportMatch]
-    ideal: list[TransportMatch] | None
+    pipeline: list[TransportMatch[Segment]]
+    ideal: list[TransportMatch[Segment]] | None
     true_stamps: np.ndarray | None
     true_speeds: np.ndarray | None
-    ideal_spans: list[Span]
+    ideal_segments: list[Segment]
     false_pipeline: int
     false_ideal: int | None
     rest_s: float
@@ -54,7 +50,7 @@ class BagScore:
         return self.features.path.name
 
 
-def _ideal(features: BagFeatures, config: PipelineConfig) -> tuple[np.ndarray, np.ndarray, list[Span]] | None:
+def _ideal(features: BagFeatures, config: FrontEndConfig) -> tuple[np.ndarray, np.ndarray, list[Segment]] | None:
     path = truth_path(features.path)
     if not path.is_file():
         return None
@@ -62,48 +58,47 @@ def _ideal(features: BagFeatures, config: PipelineConfig) -> tuple[np.ndarray, n
     stamps, speeds = track.image_speed(config.flow.feature_rate_hz)
     # the pipeline resizes every frame to the flow size: the truth is scaled the same way
     speeds = speeds * _scale(config)
-    seg = config.segmentation
-    spans = []
-    for s0, s1 in segments_of(stamps, speeds, seg.tau, seg.min_duration_s, seg.max_gap_s):
-        inside = (stamps >= s0) & (stamps < s1)
-        spans.append(Span(s0, s1, speeds[inside].astype(np.float32), seg.sample_period_s))
-    return stamps, speeds, spans
+    # the paper's rule on the true speed: tau from the crossing, no lead-in, no wait for rest, no length limit
+    segmenter = ThresholdSegmenter(dataclasses.replace(config.segmentation, onset_lead_samples=0,
+                                                       wait_for_rest=False, max_duration_s=600.0))
+    found = (segmenter.update(int(t), float(v)) for t, v in zip(stamps, speeds, strict=True))
+    return stamps, speeds, [s for s in found if s is not None]
 
 
-def ideal_features(features: BagFeatures, config: PipelineConfig) -> BagFeatures | None:
+def ideal_features(features: BagFeatures, config: FrontEndConfig) -> BagFeatures | None:
     """The bag's features with the ideal front end's segments in place of the pipeline's (None without truth)."""
     ideal = _ideal(features, config)
     if ideal is None:
         return None
-    segments = [Segment(s.start_ns, s.end_ns, s.speeds, s.sample_period_s, i) for i, s in enumerate(ideal[2])]
-    return dataclasses.replace(features, segments=segments)
+    return dataclasses.replace(features, segments=ideal[2])
 
 
-def _scale(config: PipelineConfig) -> float:
+def _scale(config: FrontEndConfig) -> float:
     """Truth pixels (of the rendered WIDTH-wide frame, io.truth) to the flow stage's pixels."""
     return config.flow.width / WIDTH
 
 
-def score_bag(features: BagFeatures, config: PipelineConfig) -> BagScore:
-    spans = [Span(s.start_ns, s.end_ns, s.speeds, s.sample_period_s) for s in features.segments]
+def score_bag(features: BagFeatures, config: FrontEndConfig) -> BagScore:
+    segments = features.segments
     ann = features.annotations
     annotated = bool(ann) or features.path.with_name(features.path.name + ".csv").is_file()
     end_ns = int(features.stamps[-1]) if len(features.stamps) else features.origin_ns
     rest = rest_seconds(ann, features.origin_ns, end_ns) if annotated else 0.0
-    false = false_segments(spans, ann) if annotated else 0
+    false = false_segments(segments, ann) if annotated else 0
     ideal = _ideal(features, config)
     if ideal is None:
-        return BagScore(features, match_transports(spans, ann), None, None, None, [], false, None, rest, annotated)
-    stamps, speeds, ideal_spans = ideal
-    return BagScore(features, match_transports(spans, ann), match_transports(ideal_spans, ann), stamps, speeds,
-                    ideal_spans, false, false_segments(ideal_spans, ann) if annotated else None, rest, annotated)
+        return BagScore(features, match(segments, ann).transports, None, None, None, [], false, None, rest,
+                        annotated)
+    stamps, speeds, ideal_segments = ideal
+    return BagScore(features, match(segments, ann).transports, match(ideal_segments, ann).transports, stamps, speeds,
+                    ideal_segments, false, false_segments(ideal_segments, ann) if annotated else None, rest, annotated)
 
 
 def _pct(values: Sequence[float], q: float) -> float | None:
     return float(np.quantile(np.abs(values), q)) if len(values) else None
 
 
-def _summary(matches: Sequence[TransportMatch], false: int, rest_s: float) -> dict[str, Any]:
+def _summary(matches: Sequence[TransportMatch[Segment]], false: int, rest_s: float) -> dict[str, Any]:
     found = [m for m in matches if m.detected]
     starts = [m.start_error_s for m in found]
     ends = [m.end_error_s for m in found]
@@ -131,7 +126,7 @@ def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1e3, 1)
 
 
-def _separability(found: Sequence[TransportMatch]) -> float | None:
+def _separability(found: Sequence[TransportMatch[Segment]]) -> float | None:
     found = [m for m in found if m.annotation.label in ("C", "NC") and m.segment is not None]
     if not found:
         return None
@@ -140,7 +135,7 @@ def _separability(found: Sequence[TransportMatch]) -> float | None:
     return separability(x, y, [m.annotation.subject or "?" for m in found])
 
 
-def summarize(scores: Sequence[BagScore], config: PipelineConfig) -> dict[str, Any]:
+def summarize(scores: Sequence[BagScore], config: FrontEndConfig) -> dict[str, Any]:
     """Pooled figures for the pipeline and, where every bag has truth, the ideal front end."""
     pipeline = [m for s in scores for m in s.pipeline]
     rest = sum(s.rest_s for s in scores)
@@ -165,7 +160,7 @@ def _mean(values: Sequence[Any]) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-def score_bags(bags: Sequence[Path], config: PipelineConfig, workers: int = 2,
+def score_bags(bags: Sequence[Path], config: FrontEndConfig, workers: int = 2,
                progress: bool = True) -> tuple[list[BagScore], list[str]]:
     """Extract and score every bag; per-bag problems are returned as one line each, the rest still scored."""
     outcomes = extract_many(list(bags), config, workers=workers, progress=progress)
@@ -188,7 +183,7 @@ def plot_transports(scores: Sequence[BagScore], out: Path, count: int = 6) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    picks: list[tuple[BagScore, TransportMatch]] = []
+    picks: list[tuple[BagScore, TransportMatch[Segment]]] = []
     for s in scores:
         if s.true_stamps is None or s.true_speeds is None:
             continue

@@ -16,7 +16,7 @@ import numpy as np
 
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.early import EarlyConfig, EarlyLabel, early_events, early_labels
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.front_end import FrontEndConfig
 from carefulness_ros.core.segmentation import STAMP_TOLERANCE_S, Segment
 from carefulness_ros.eval.results import EARLY_FRACTIONS, EARLY_TIMES_S, LabelledSegment, PrefixLabels
 from carefulness_ros.io.extract import BagFeatures, ExtractOutcome, Interrupted, extract_many
@@ -67,7 +67,7 @@ def prefix_labels(segment: Segment, stamps: np.ndarray, final: str, classifier: 
                         tuple(label(max(1, round(f * n))) for f in EARLY_FRACTIONS))
 
 
-def provisional_labels(features: BagFeatures, classifier: object, config: PipelineConfig | None = None,
+def provisional_labels(features: BagFeatures, classifier: object, config: FrontEndConfig | None = None,
                        early: EarlyConfig | None = None) -> list[EarlyLabel]:
     """The provisional series the node graph publishes on this bag: the same stages over its V(t) samples."""
 
@@ -75,7 +75,7 @@ def provisional_labels(features: BagFeatures, classifier: object, config: Pipeli
         prediction = classifier.predict(speeds)  # type: ignore[attr-defined]
         return prediction.label, prediction.p_careful
 
-    segmentation = (config or PipelineConfig()).segmentation
+    segmentation = (config or FrontEndConfig()).segmentation
     return early_labels(early_events(features.stamps, features.speeds, segmentation, early,
                                      features.every_blob_speeds),
                         predict)
@@ -88,7 +88,7 @@ def provisional_json(outcomes: Sequence[BagOutcome]) -> list[dict[str, object]]:
              "label": x.label, "p_careful": round(x.p_careful, 4)} for o in outcomes for x in o.provisional]
 
 
-def evaluate_offline(bags: Sequence[Path], classifier: object, config: PipelineConfig | None = None,
+def evaluate_offline(bags: Sequence[Path], classifier: object, config: FrontEndConfig | None = None,
                      topic: str | None = None, annotations: Sequence[Path] | None = None, workers: int = 2,
                      progress: bool = True) -> list[BagOutcome]:
     try:
@@ -99,7 +99,7 @@ def evaluate_offline(bags: Sequence[Path], classifier: object, config: PipelineC
     return [_outcome(item, classifier, config) for item in extracted]
 
 
-def _outcome(item: ExtractOutcome, classifier: object, config: PipelineConfig | None = None) -> BagOutcome:
+def _outcome(item: ExtractOutcome, classifier: object, config: FrontEndConfig | None = None) -> BagOutcome:
     """Labelled segments (and provisional labels) of one extracted bag, or its error."""
     if item.features is None:
         return BagOutcome(item.path, error=item.error, partial=True)

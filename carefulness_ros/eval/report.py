@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from carefulness_ros.core.segmentation import asymmetry
 from carefulness_ros.eval.offline import BagOutcome
 from carefulness_ros.eval.table import format_table
 
@@ -170,7 +171,7 @@ def write_report(results: dict[str, Any], outcomes: Sequence[BagOutcome], out: P
                 match = next(x for x in s.segments if round((x.start_ns - s.origin_ns) / 1e9, 4) == seg["start_s"])
                 speeds = match.speeds
                 scored.setdefault(seg["scenario"], []).append(
-                    (seg["truth"], seg["end_s"] - seg["start_s"], float(np.argmax(speeds)) / len(speeds)))
+                    (seg["truth"], seg["end_s"] - seg["start_s"], asymmetry(speeds)))
         for name, group in results.get("per_scenario", {}).items():
             if group.get("transports", {}).get("detected"):
                 _confusion_png(group, name, out / f"confusion_{name}.png")

@@ -33,7 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from carefulness_ros.core.annotations import Annotation
-from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
+from carefulness_ros.core.evaluation import Confusion, median_mad
+from carefulness_ros.core.matching import match
+from carefulness_ros.core.segmentation import asymmetry
 from carefulness_ros.ml.calibration import reliability
 
 SCHEMA = "carefulness_ros.evaluation/1"
@@ -76,8 +78,7 @@ class ScoredSegment:
 
     @property
     def ad_md(self) -> float:
-        s = self.segment.speeds
-        return float(np.argmax(s)) / len(s) if len(s) else 0.0
+        return asymmetry(self.segment.speeds)
 
     def as_json(self) -> dict[str, object]:
         return {"bag": self.segment.bag, "start_s": round((self.segment.start_ns - self.origin_ns) / 1e9, 4),
@@ -90,10 +91,10 @@ class ScoredSegment:
 def score_bag(segments: Sequence[LabelledSegment], annotations: Sequence[Annotation], origin_ns: int
               ) -> tuple[list[ScoredSegment], list[Annotation]]:
     """Match a bag's segments to its transports; returns scored segments and the bag's transports."""
-    match = match_segments([(s.start_ns, s.end_ns) for s in segments], annotations)
+    matching = match(segments, annotations)
     scored = []
     for i, seg in enumerate(segments):
-        ti = match.segment_to_transport[i]
+        ti = matching.segment_to_transport[i]
         near = annotations[ti] if ti is not None else _nearest(annotations, seg)
         scored.append(ScoredSegment(seg, origin_ns, annotations[ti] if ti is not None else None,
                                     near.subject if near else "", near.scenario if near else ""))

@@ -1,7 +1,7 @@
 """The paper-like and variation datasets as directories of session bags, rendered in parallel.
 
 Each bag of a variation dataset (vtune: training subjects, for choosing defaults; variation and still: held
-out; the knob values are listed in core/synth/variation.py) has `<bag>.variation.json` beside it: the
+out; the knob values are listed in synth/variation.py) has `<bag>.variation.json` beside it: the
 knobs it was drawn with.
 """
 
@@ -14,9 +14,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from carefulness_ros.core.synth.session import SessionSpec, dataset_sessions
 from carefulness_ros.io.extract import ignore_sigint
 from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+from carefulness_ros.synth.session import SessionSpec, dataset_sessions
 
 
 def session_name(spec: SessionSpec, index: int) -> str:

@@ -9,12 +9,12 @@ from pathlib import Path
 from tqdm import tqdm
 
 from carefulness_ros.core.annotations import Annotation
-from carefulness_ros.core.synth.render import session_renderer
-from carefulness_ros.core.synth.session import SessionSpec, plan_session
-from carefulness_ros.core.synth.truth import HandTrack, hand_track
 from carefulness_ros.io.annotations import write_csv
 from carefulness_ros.io.bags import BagWriter
 from carefulness_ros.io.truth import truth_path, write_truth
+from carefulness_ros.synth.render import session_renderer
+from carefulness_ros.synth.session import SessionSpec, plan_session
+from carefulness_ros.synth.truth import HandTrack, hand_track
 
 # Sessions in one bag are separated by this much time, longer than any stage's gap limit, so each session
 # starts the pipeline afresh (like a recording paused between participants).

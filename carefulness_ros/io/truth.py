@@ -1,6 +1,6 @@
 """Front-end ground truth beside a bag: `NAME.truth.csv`, the drawn hand's image position per camera frame.
 
-Positions are pixels of the rendered frame (core.synth.scene.WIDTH x HEIGHT, 320 x 240, y down), as both
+Positions are pixels of the rendered frame (synth.scene.WIDTH x HEIGHT, 320 x 240, y down), as both
 synthetic renderers draw it; the scorer scales them to the flow stage's size.
 """
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from carefulness_ros.core.synth.truth import HandTrack
 from carefulness_ros.io.errors import AnnotationError
+from carefulness_ros.synth.truth import HandTrack
 
 HEADER = ("t_s", "x_px", "y_px", "depth_m")
 

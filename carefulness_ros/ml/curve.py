@@ -8,9 +8,9 @@ from dataclasses import replace
 
 from tqdm import tqdm
 
-from carefulness_ros.ml.model import ModelConfig
+from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
 from carefulness_ros.ml.store import LoadedModel
-from carefulness_ros.ml.train import Sample, TrainConfig, evaluate_samples, split_samples, train
+from carefulness_ros.ml.train import Sample, evaluate_samples, split_samples, train
 
 SIZES = (1, 2, 4)
 VALIDATION_FRACTION = 0.2  # of the chosen subjects' sequences (stratified), for early stopping and calibration

@@ -5,33 +5,16 @@ An ensemble (`members` > 1) is that network trained several times, its members' 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence
 
+from carefulness_ros.ml.recipe import ModelConfig
+
 LABELS = ("C", "NC")  # output unit order
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    hidden_size: int = 32  # units per direction
-    bidirectional: bool = True
-    num_outputs: int = 2  # sigmoid units: careful, not careful
-    members: int = 1  # networks whose logits are averaged; 1 is the paper's single network
-    inputs: tuple[str, ...] = ("speed",)  # channels per sample (ml.inputs); ("speed",) is the paper's V(t)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "inputs", tuple(self.inputs))  # a card's JSON list
-
-    @property
-    def input_size(self) -> int:
-        return len(self.inputs)
-
-    def to_dict(self) -> dict[str, object]:
-        return {**asdict(self), "inputs": list(self.inputs), "input_size": self.input_size}
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from carefulness_ros.core.annotations import Annotation
-from carefulness_ros.core.evaluation import COVERAGE, Confusion, coverage, match_segments
+from carefulness_ros.core.evaluation import Confusion
+from carefulness_ros.core.matching import match, other_kind
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, negative_log_likelihood, reliability
 from carefulness_ros.ml.infer import CarefulnessClassifier, network_input
@@ -27,37 +27,13 @@ from carefulness_ros.ml.inputs import input_channels
 from carefulness_ros.ml.model import (
     LABELS,
     CarefulnessBiLSTM,
-    ModelConfig,
     Network,
     Normalization,
     ensemble_of,
     members_of,
 )
+from carefulness_ros.ml.recipe import CALIBRATIONS, ModelConfig, TrainConfig
 from carefulness_ros.ml.store import LoadedModel
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    epochs: int = 200  # upper bound; early stopping ends training
-    batch_size: int = 30
-    learning_rate: float = 5e-3
-    lr_decay: float = 0.97  # per epoch (exponential decay)
-    patience: int = 5
-    seed: int = 0
-    split: str = "subject"  # subject: held-out people; random: stratified 72/8/20 over sequences
-    train_fraction: float = 0.72
-    val_fraction: float = 0.08
-    other_weight: float = 0.5  # loss weight of a reaching/returning (NC) example relative to a transport
-    prefix_augment: bool = False  # each epoch also trains on one random prefix of every sequence
-    prefix_min_fraction: float = 0.25  # shortest prefix drawn, as a fraction of the sequence
-    prefix_weight: float = 0.5  # loss weight of a prefix example relative to its whole sequence
-    # each epoch every training sequence is resampled in time by a factor drawn log-uniformly from
-    # [1 / stretch_augment, stretch_augment], its speeds kept: the same movement over a shorter or longer path, so
-    # duration alone stops telling C from NC where paths differ from the training scenario's; 1 = off
-    stretch_augment: float = 1.0
-    calibration: str = "validation"  # none | validation | crossfit: where the temperature is fitted (CALIBRATIONS)
-    calibration_folds: int = 5  # crossfit: folds over the training and validation subjects (sequences if random)
-    refit_normalization: bool = False  # with an init model: z-score with the new training data, not the model's
 
 
 @dataclass(frozen=True)
@@ -85,34 +61,9 @@ class MatchStats:
     other_used: int = 0  # other segments taken as NC examples (others_as_nc)
 
 
-CALIBRATIONS = {
-    "none": "no temperature (p_careful is the raw ratio of the two output units)",
-    "validation": "a temperature fitted on the validation transports",
-    "crossfit": "a temperature fitted on out-of-fold logits: the training and validation subjects in K folds, "
-                "each predicted by a model trained (as the final one) without them",
-}
-
-MAX_TRANSPORT_SHARE = 0.25  # an "other" example may lie at most this much of its length inside transports
-
-
-def _other_kind(start_ns: int, end_ns: int, annotations: Sequence[Annotation]) -> str | None:
-    """The kind of the non-transport movement a segment detects (>= 50% of it covered), else None.
-
-    A segment that lies largely inside a transport (a transport cut in two by a pause) is not one: its
-    label would be wrong, so it is not used.
-    """
-    length = max(1, end_ns - start_ns)
-    inside_transports = sum(max(0, min(end_ns, a.end_ns) - max(start_ns, a.start_ns))
-                            for a in annotations if a.is_transport)
-    if inside_transports > MAX_TRANSPORT_SHARE * length:
-        return None
-    best = max(((coverage(start_ns, end_ns, a), a.kind) for a in annotations if not a.is_transport),
-               default=(0.0, ""))
-    return best[1] if best[0] >= COVERAGE else None
-
 
 def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False) -> tuple[list[Sample], MatchStats]:
-    """Segments matched to annotated transports (>= 50% coverage) become labelled training sequences.
+    """Segments that detect an annotated transport (core.matching) become labelled training sequences.
 
     With `others_as_nc`, segments matching no transport that detect an annotated reaching, returning or
     other movement are added as NC examples (the paper's network labels those NC).
@@ -120,22 +71,21 @@ def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False)
     samples: list[Sample] = []
     stats = MatchStats()
     for f in features:
-        spans = [(s.start_ns, s.end_ns) for s in f.segments]
-        match = match_segments(spans, f.annotations)
+        matching = match(f.segments, f.annotations)
         transports = [i for i, a in enumerate(f.annotations) if a.is_transport]
         stats.transports += len(transports)
-        stats.segments += len(spans)
-        stats.matched += len(match.transport_to_segment)
-        stats.unmatched += len(transports) - len(match.transport_to_segment)
-        stats.other_segments += sum(m is None for m in match.segment_to_transport)
-        for ti, si in sorted(match.transport_to_segment.items()):
+        stats.segments += len(f.segments)
+        stats.matched += len(matching.transport_to_segment)
+        stats.unmatched += len(transports) - len(matching.transport_to_segment)
+        stats.other_segments += sum(m is None for m in matching.segment_to_transport)
+        for ti, si in sorted(matching.transport_to_segment.items()):
             a = f.annotations[ti]
             samples.append(Sample(f.segments[si].speeds, a.label, a.subject or f.path.name, a.scenario, str(f.path)))
         if not others_as_nc:
             continue
-        for si, matched in enumerate(match.segment_to_transport):
+        for si, matched in enumerate(matching.segment_to_transport):
             seg = f.segments[si]
-            kind = _other_kind(seg.start_ns, seg.end_ns, f.annotations) if matched is None else None
+            kind = other_kind(seg.start_ns, seg.end_ns, f.annotations) if matched is None else None
             if kind is None:
                 continue
             near = min(f.annotations, key=lambda a: abs((a.start_ns + a.end_ns) - (seg.start_ns + seg.end_ns)))

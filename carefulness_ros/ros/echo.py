@@ -17,7 +17,7 @@ from carefulness_msgs.msg import CarefulnessLabel, MovementAnnotation
 from rclpy.node import Node
 
 from carefulness_ros.core.annotations import Annotation, kind_name, label_name
-from carefulness_ros.core.evaluation import coverage
+from carefulness_ros.core.matching import best_transport
 from carefulness_ros.io.images import stamp_ns, time_ns
 from carefulness_ros.ros import qos
 
@@ -176,17 +176,12 @@ class DemoMonitor(Node):
         self._pending = keep
 
     def _report(self, r: ReceivedLabel) -> None:
-        best, best_cov = None, 0.0
-        for i, a in enumerate(self.truth):
-            if a.is_transport and i not in self._used:
-                c = coverage(r.start_ns, r.end_ns, a)
-                if c > best_cov:
-                    best, best_cov = i, c
+        best = best_transport(r.start_ns, r.end_ns, self.truth, self._used)
         s = self.summary
         early = self._early.pop(r.start_ns, [])
         known = known_before_end_s(r, early)
         series = " ".join(x.label for x in sorted(early, key=lambda x: x.end_ns)) or "-"
-        if best is not None and best_cov >= 0.5:
+        if best is not None:
             self._used.add(best)
             truth = self.truth[best].label
             s.detected += 1

@@ -149,13 +149,13 @@ def test_run_gives_the_classifier_the_model_for_its_flow_method(argv: list[str],
     from carefulness_ros.cli.main import build_parser
 
     args = build_parser().parse_args(["run", *argv])
-    options = _options(args, ("optical_flow", "classifier"), [], {})
-    given = dict(options.node_params.get("classifier", []))
+    options = _options(args, ("carefulness_optical_flow", "carefulness_classifier"), [], {})
+    given = dict(options.node_params.get("carefulness_classifier", []))
     if model is None:
         assert "model" not in given  # the node's own default: the Farnebäck model
     else:
         assert given["model"].endswith(model)
-    assert dict(options.node_params.get("optical_flow", [])).get("flow.method") == (
+    assert dict(options.node_params.get("carefulness_optical_flow", [])).get("flow.method") == (
         "dis" if "dis" in argv else None)
 
 

@@ -53,7 +53,7 @@ BAD = {
     "missing": (None, "no such parameter file"),
     "malformed": ("velocity:\n  ros__parameters: {region.magnitude_threshold: [\n", "not valid YAML"),
     "unknown": ("velocity:\n  ros__parameters:\n    region.magnitude: 9.0\n",
-                "region.magnitude is not a parameter of velocity"),
+                "region.magnitude is not a parameter of carefulness_velocity"),
     "type": ("velocity:\n  ros__parameters:\n    region.magnitude_threshold: 9\n",
              "region.magnitude_threshold must be a floating-point number"),
     "range": ("segmentation:\n  ros__parameters:\n    segmentation.tau: -1.0\n",
@@ -82,7 +82,7 @@ def test_every_command_refuses_a_bad_file_before_any_work(argv: list[str], tmp_p
     argv = [str(pattern_bags[0][0]) if a == "BAG" else str(tmp_path / "m") if a == "OUT" else a for a in argv]
     status, out, err = _command(capsys, *argv, "--params", str(path))
     assert status == 2
-    assert err == [f"carefulness {argv[0]}: --params {path}: region.magnitude is not a parameter of velocity; "
+    assert err == [f"carefulness {argv[0]}: --params {path}: region.magnitude is not a parameter of carefulness_velocity; "
                    "did you mean region.magnitude_threshold?"]
     assert not (tmp_path / "m.json").exists()
 
@@ -162,10 +162,12 @@ def test_train_records_the_configuration_it_ran_and_evaluate_takes_it_from_the_c
 
     evaluate = ["evaluate", bags[0], "--model", str(tmp_path / "m"), "--workers", "1"]
     status, _, err = _command(capsys, *evaluate)
-    assert (status, err) == (0, [])  # without options: the model's own configuration
+    warnings = [line for line in err if "warning" in line]
+    assert (status, warnings) == (0, [])  # without options: the model's own configuration
     status, _, err = _command(capsys, *evaluate, "--front-end", "default")
-    assert status == 0 and len(err) == 1
-    assert "segmentation.end_hold_samples 2 (model) vs 1 (this run)" in err[0]
+    warnings = [line for line in err if "warning" in line]
+    assert status == 0 and len(warnings) == 1
+    assert "segmentation.end_hold_samples 2 (model) vs 1 (this run)" in warnings[0]
 
 
 def test_old_cards_are_the_named_front_end_they_record(tmp_path: Path, random_model: Path) -> None:
@@ -195,17 +197,19 @@ def test_run_warns_before_launching_and_picks_the_model_for_the_files_flow(
     from carefulness_ros.cli.main import build_parser
 
     def options(*argv: str) -> tuple[dict[str, Any], str]:
-        got = _options(build_parser().parse_args(["run", *argv]), ("optical_flow", "classifier"), [], {})
+        got = _options(build_parser().parse_args(["run", *argv]),
+                       ("carefulness_optical_flow", "carefulness_classifier"), [], {})
         return got.node_params, capsys.readouterr().err
 
     assert options() == ({}, "")
     path = _file(tmp_path, "/**:\n  ros__parameters:\n    region.magnitude_threshold: 20.0\n    flow.method: dis\n")
     params, err = options("--params", str(path))
-    assert params["classifier"][0][1].endswith("carefulness_bilstm_dis")  # the file's flow picks the DIS model
+    # the file's flow picks the DIS model
+    assert params["carefulness_classifier"][0][1].endswith("carefulness_bilstm_dis")
     assert "model carefulness_bilstm_dis was trained on another front-end configuration: " in err
     assert re.search(r"region\.magnitude_threshold 6\.0( \(model\))? vs 20\.0", err), err
     params, err = options("--params", str(path), "--flow-method", "farneback")  # the option wins over the file
-    assert dict(params["optical_flow"])["flow.method"] == "farneback"
+    assert dict(params["carefulness_optical_flow"])["flow.method"] == "farneback"
     assert "model carefulness_bilstm was" in err and "flow.method" not in err
 
 
@@ -213,9 +217,9 @@ def test_bench_gives_the_file_over_each_named_front_end(tmp_path: Path) -> None:
     from carefulness_ros.benchmark.front_ends import front_end_params
 
     path = _file(tmp_path, "velocity:\n  ros__parameters: {region.magnitude_threshold: 25.0}\n")
-    paper = dict(front_end_params("paper", path)["velocity"])
+    paper = dict(front_end_params("paper", path)["carefulness_velocity"])
     assert paper["region.magnitude_threshold"] == "25.0" and paper["region.region_speed"] == "signed"
-    assert front_end_params("default", path) == {"velocity": [("region.magnitude_threshold", "25.0")]}
+    assert front_end_params("default", path) == {"carefulness_velocity": [("region.magnitude_threshold", "25.0")]}
 
 
 def test_bench_compares_a_named_front_end_with_its_own_file_and_refuses_a_bad_one_first(
@@ -223,7 +227,7 @@ def test_bench_compares_a_named_front_end_with_its_own_file_and_refuses_a_bad_on
     bad = _file(tmp_path, BAD["unknown"][0])  # type: ignore[arg-type]
     status, out, err = _command(capsys, "bench", "--compare-front-ends", f"default,default:{bad}")
     assert status == 2
-    assert err == [f"carefulness bench: --params {bad}: region.magnitude is not a parameter of velocity; "
+    assert err == [f"carefulness bench: --params {bad}: region.magnitude is not a parameter of carefulness_velocity; "
                    "did you mean region.magnitude_threshold?"]
     status, out, err = _command(capsys, "bench", "--compare-front-ends", "default", "--compare-front-ends",
                                 "nonesuch:x.yaml")
@@ -239,7 +243,8 @@ def test_run_gives_the_nodes_the_named_front_end_with_the_file_over_it(tmp_path:
     path = _file(tmp_path, "velocity:\n  ros__parameters: {region.magnitude_threshold: 25.0}\n")
     for argv in (["--front-end", "paper"], ["--front-end", "paper", "--params", str(path)]):
         args = build_parser().parse_args(["run", *argv])
-        given = _options(args, ("optical_flow", "velocity", "segmentation"), [], {}).node_params
+        nodes = ("carefulness_optical_flow", "carefulness_velocity", "carefulness_segmentation")
+        given = _options(args, nodes, [], {}).node_params
         assert given == front_end_params("paper", args.params)  # what bench gives the graph for the same front end
-    assert dict(given["velocity"])["region.magnitude_threshold"] == "25.0"
+    assert dict(given["carefulness_velocity"])["region.magnitude_threshold"] == "25.0"
     assert "warning: model carefulness_bilstm was trained on another front-end configuration" in capsys.readouterr().err

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from carefulness_ros.core.flow import FlowConfig, OpticalFlowStage, match_brightness, match_tone
-from carefulness_ros.core.pipeline import FeaturePipeline, front_end
+from carefulness_ros.core.front_end import FrontEndConfig, preset
+from carefulness_ros.core.pipeline import FeaturePipeline
 from carefulness_ros.core.velocity import RegionConfig, VelocityStage
 
 NS = 1_000_000_000
@@ -39,7 +40,7 @@ def camera(img: np.ndarray, rng: np.random.Generator, sigma: float, quality: int
 def rest_speeds(config_name: str, sigma: float, quality: int, flicker: float, seconds: float = 6.0) -> list[float]:
     rng = np.random.default_rng(3)
     scene = edge_scene()
-    pipeline = FeaturePipeline(front_end(config_name))
+    pipeline = FeaturePipeline(preset(config_name))
     speeds = []
     for i in range(int(seconds * 30)):
         t = i / 30
@@ -143,11 +144,14 @@ def colour_camera(img: np.ndarray, rng: np.random.Generator, gain: float) -> np.
     return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
 
 
-def flicker_speeds(model: str, moving: bool = False) -> list[float]:
+def flicker_speeds(moving: bool = False) -> list[float]:
     rng = np.random.default_rng(5)
     scene = clipping_scene()
     # every blob: the whole scene slides when moving, so following one point of it would measure the follow rule
-    pipeline = FeaturePipeline(dataclasses.replace(front_end("every-blob"), flow=FlowConfig(brightness_model=model)))
+    default = FrontEndConfig()
+    pipeline = FeaturePipeline(dataclasses.replace(
+        default, region=dataclasses.replace(default.region, follow_radius=0.0),
+        segmentation=dataclasses.replace(default.segmentation, follow_fallback=False)))
     speeds = []
     for i in range(150):
         t = i / 30
@@ -164,15 +168,13 @@ def flicker_speeds(model: str, moving: bool = False) -> list[float]:
 
 def test_a_bright_colour_clipping_in_one_channel_under_flicker_reads_as_rest_with_the_tone_curve() -> None:
     """One global gain cannot follow a colour whose red channel clips: its grey level brightens less, and the
-    residual along its outline moves (the false segments of still test sessions); the tone curve follows it."""
-    gain_only = flicker_speeds("gain")
-    tone = flicker_speeds("tone")
-    assert sum(v > 5.25 for v in gain_only) >= 10, np.round(gain_only, 1)
+    residual along its outline would move; the tone curve follows it (the gain's residual: the test below)."""
+    tone = flicker_speeds()
     assert max(tone) < 5.25, np.round(tone, 1)
 
 
 def test_the_tone_curve_keeps_the_speed_of_a_moving_bright_object_under_flicker() -> None:
-    tone = flicker_speeds("tone", moving=True)
+    tone = flicker_speeds(moving=True)
     assert min(tone) > 5.25
     assert np.median(tone) == pytest.approx(45.0, rel=0.15)
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from carefulness_ros.core.config import replace
 from carefulness_ros.core.segmentation import SegmentationConfig, Segmenter, asymmetry
 
 NS = 1_000_000_000
@@ -130,66 +129,6 @@ def test_a_broken_sample_is_no_lead_in() -> None:
     lead = Segmenter(SegmentationConfig(onset_lead_samples=2))
     out = feed(lead, [0.0, 0.0, float("nan"), *series((20, 30.0), (2, 0.0))])
     assert len(out) == 1 and out[0].start_ns == 3 * P and len(out[0].speeds) == 20
-
-
-VALLEY = SegmentationConfig(onset_lead_samples=0, valley_depth=0.45, valley_samples=7, valley_rise=1.25)
-
-
-def test_a_valley_above_tau_cuts_two_movements_a_steady_background_glues() -> None:
-    # the arm at 60 px/s; someone behind it at 10-12 px/s between its two movements (V never below tau)
-    v = series((5, 0.1), (20, 60.0), (4, 12.0), (1, 10.0), (6, 12.0), (20, 60.0), (5, 0.1))
-    (glued,) = feed(Segmenter(PAPER), v)
-    assert (glued.start_ns // P, glued.end_ns // P) == (5, 56)
-    segmenter = Segmenter(VALLEY)
-    first, second = feed(segmenter, v)
-    # both end and start at the valley's lowest sample (29); the first is published when V rises again (36)
-    assert (first.start_ns // P, first.end_ns // P, len(first.speeds)) == (5, 29, 24)
-    assert first.ended_by_ns == 36 * P
-    assert (second.start_ns // P, second.end_ns // P, len(second.speeds)) == (29, 56, 27)
-    assert second.speeds[0] == pytest.approx(10.0)
-    assert segmenter.counters.valley_cuts == 1
-
-
-def test_dips_shorter_than_valley_samples_are_jitter_of_one_movement() -> None:
-    v = series((5, 0.1), (15, 60.0), (6, 10.0), (15, 60.0), (3, 0.1))
-    (segment,) = feed(Segmenter(VALLEY), v)
-    assert (segment.start_ns // P, segment.end_ns // P) == (5, 41)
-
-
-def test_a_valley_that_is_not_deep_or_a_rise_that_is_not_clear_does_not_cut() -> None:
-    shallow = series((5, 0.1), (20, 60.0), (10, 30.0), (20, 60.0), (3, 0.1))  # 30 > 0.45 x 60
-    assert len(feed(Segmenter(VALLEY), shallow)) == 1
-    slight = series((5, 0.1), (20, 60.0), (10, 20.0), (20, 24.0), (3, 0.1))  # 24 < 1.25 x 20
-    assert len(feed(Segmenter(VALLEY), slight)) == 1
-
-
-def test_the_one_second_rule_applies_to_each_side_of_a_valley() -> None:
-    # 10 samples of arm, then background, then a proper movement: the short first piece is dropped
-    v = series((5, 0.1), (10, 60.0), (8, 10.0), (20, 60.0), (3, 0.1))
-    segmenter = Segmenter(VALLEY)
-    (segment,) = feed(segmenter, v)
-    assert segmenter.counters.valley_cuts == 1 and segmenter.counters.too_short == 1
-    assert (segment.start_ns // P, segment.end_ns // P) == (15, 43)
-
-
-def test_a_movement_that_falls_below_tau_is_cut_as_before() -> None:
-    # bell-shaped movements with jittery peaks: the valley rule changes nothing when V reaches rest between them
-    rng = np.random.default_rng(0)
-    bell = 120.0 * np.sin(np.linspace(0.0, np.pi, 30)) ** 2
-    v = np.concatenate([np.full(5, 0.1), bell * rng.uniform(0.6, 1.4, 30), np.full(3, 0.1),
-                        bell * rng.uniform(0.6, 1.4, 30), np.full(5, 0.1)])
-    lead = SegmentationConfig(valley_depth=0.45, valley_samples=7, valley_rise=1.25)  # and the default lead-in
-    with_valley = [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in feed(Segmenter(lead), v)]
-    paper = [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in feed(Segmenter(replace(lead, valley_depth=0.0)), v)]
-    assert len(paper) == 2 and with_valley == paper
-
-
-def test_the_valley_rule_is_off_in_the_paper_front_end() -> None:
-    from carefulness_ros.core.pipeline import front_end
-
-    assert front_end("paper").segmentation.valley_depth == 0.0
-    v = series((5, 0.1), (20, 60.0), (12, 10.0), (20, 60.0), (5, 0.1))
-    assert len(feed(Segmenter(PAPER), v)) == 1
 
 
 FALLBACK = SegmentationConfig(follow_fallback=True, follow_span_s=0.0)  # the fallback alone

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 import pytest
@@ -282,36 +280,3 @@ def test_speed_all_is_every_blobs_speed_where_follow_radius_leaves_some_out() ->
     alone = stage.update(t + 2 * NS // 15, _blobs(HAND), DT)
     assert alone.speed_all is None  # nothing left out: the same as speed
     assert VelocityStage(RegionConfig()).update(0, _blobs(HAND, WALKER), DT).speed_all is None
-
-
-def test_follow_window_leaves_out_the_far_part_of_a_tall_blob_that_reaches_near_the_hand() -> None:
-    """A passer-by's tall blob whose bounding box comes within follow_radius of the point: whole, it holds V(t)
-    up while the hand rests; with follow_window only its pixels near the point would count, and there are none."""
-    tall = (85, 20, 15, 150, 60.0)  # x 85-99, y 20-169: its box 25.5 px right of the point, no pixel within 20
-    whole = _following(RegionConfig(follow_radius=30.0), HAND)
-    window = _following(RegionConfig(follow_radius=30.0, follow_window=20.0), HAND)
-    t = FOLLOW_SETTLE_SAMPLES * NS // 15
-    assert whole.update(t, _blobs(tall), DT).speed == pytest.approx(60.0, rel=1e-3)
-    rest = window.update(t, _blobs(tall), DT)
-    assert rest.speed == pytest.approx(DT) and rest.moving_fraction == 0.0
-    assert rest.speed_all == pytest.approx(60.0, rel=1e-3)  # every blob's V(t) still has it (the fallback's)
-    moving = window.update(t + NS // 15, _blobs(HAND, tall), DT)  # the hand moves again: its pixels count
-    assert moving.speed == pytest.approx(120.0, rel=1e-3)
-    assert window.mask is not None and window.mask[20:170, 85:100].sum() == 0
-
-
-def test_follow_window_keeps_the_point_from_jumping_along_a_joined_blob() -> None:
-    """The arm slows while a faster strip joined to it (a passer-by behind) runs up the image: the point goes to
-    where the kept pixels move fastest, so without the window it jumps to the strip's middle, 60 px away."""
-    slow_hand = (40, 150, 40, 30, 30.0)
-    strip = (80, 40, 10, 140, 90.0)  # touches the hand's blob: one connected blob
-    jumps = {}
-    for window in (0.0, 30.0):
-        stage = _following(RegionConfig(follow_radius=30.0, follow_window=window), HAND)
-        t = FOLLOW_SETTLE_SAMPLES * NS // 15
-        for i in range(FOLLOW_SETTLE_SAMPLES):
-            stage.update(t + i * NS // 15, _blobs(slow_hand, strip), DT)
-        assert stage.follow is not None
-        jumps[window] = math.hypot(stage.follow[0] - 59.5, stage.follow[1] - 164.5)
-    assert jumps[0.0] > 50.0
-    assert jumps[30.0] <= 30.0

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from carefulness_ros.core.annotations import Annotation
-from carefulness_ros.core.evaluation import Confusion, match_segments, median_mad
+from carefulness_ros.core.evaluation import Confusion, median_mad
+from carefulness_ros.core.matching import match
 from carefulness_ros.eval.results import LabelledSegment, build_results, score_bag
 from carefulness_ros.eval.table import format_table
 from tests.conftest import cli
@@ -35,9 +36,12 @@ def test_paper_simple_table_numbers_are_consistent() -> None:
 
 def test_a_transport_is_detected_by_the_segment_covering_half_of_it() -> None:
     t = Annotation(10 * S, 12 * S, "transport", "C")
-    assert match_segments([(int(10.9 * S), 13 * S)], [t]).transport_to_segment == {0: 0}
-    assert match_segments([(int(11.1 * S), 13 * S)], [t]).transport_to_segment == {}
-    two = match_segments([(10 * S, int(10.8 * S)), (int(10.9 * S), 12 * S)], [t])
+    def spans(*bounds: tuple[int, int]) -> list[Annotation]:
+        return [Annotation(a, b, "other", "") for a, b in bounds]
+
+    assert match(spans((int(10.9 * S), 13 * S)), [t]).transport_to_segment == {0: 0}
+    assert match(spans((int(11.1 * S), 13 * S)), [t]).transport_to_segment == {}
+    two = match(spans((10 * S, int(10.8 * S)), (int(10.9 * S), 12 * S)), [t])
     assert two.transport_to_segment == {0: 1} and two.segment_to_transport == [None, 0]
 
 

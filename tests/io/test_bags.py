@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from carefulness_ros.core.synth.session import plan_session, scenario_sessions
 from carefulness_ros.io.annotations import read_csv
 from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader, read_annotations
 from carefulness_ros.io.images import message_to_gray
 from carefulness_ros.io.synthetic import EPOCH_NS, WriteOptions, write_sessions
+from carefulness_ros.synth.session import plan_session, scenario_sessions
 
 
 @pytest.mark.parametrize(("storage", "compressed"), [("mcap", False), ("sqlite3", False), ("mcap", True),

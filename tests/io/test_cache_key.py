@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.front_end import FrontEndConfig
 from carefulness_ros.io import extract
 from tests.conftest import REPO
 from tests.io.foreign_bags import camera_stream, moving_pattern, write_rosbags
@@ -32,7 +32,7 @@ def test_the_hashed_sources_are_the_stages_and_what_reads_the_bags() -> None:
     assert {"core/flow.py", "core/velocity.py", "core/segmentation.py", "core/pipeline.py", "core/config.py",
             "io/extract.py", "io/images.py", "io/bags.py"} <= names
     # nothing downstream of the features, nor the renderer of synthetic bags, nor ROS
-    assert not {n for n in names if n.startswith(("ml/", "cli/", "eval/", "ros/", "core/synth/", "benchmark/"))}
+    assert not {n for n in names if n.startswith(("ml/", "cli/", "eval/", "ros/", "synth/", "benchmark/"))}
     assert extract.NOT_IN_KEY == ("core/segmentation.py",)  # cut anew from the series on every extract
 
 
@@ -48,7 +48,7 @@ def test_a_changed_stage_source_misses_and_an_unchanged_one_hits(tmp_path: Path,
 
     def key() -> str:
         extract.code_fingerprint.cache_clear()
-        return extract._cache_key(tiny_bag, PipelineConfig(), None, None)
+        return extract._cache_key(tiny_bag, FrontEndConfig(), None, None)
 
     try:
         before = key()
@@ -67,10 +67,10 @@ def test_a_changed_stage_source_misses_and_an_unchanged_one_hits(tmp_path: Path,
 _PROBE = """
 import json, sys
 from pathlib import Path
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.front_end import FrontEndConfig
 from carefulness_ros.io import extract as e
 bag = Path(sys.argv[1])
-hit = (e.cache_dir() / (e._cache_key(bag, PipelineConfig(), None, None) + ".npz")).is_file()
+hit = (e.cache_dir() / (e._cache_key(bag, FrontEndConfig(), None, None) + ".npz")).is_file()
 f = e.extract(bag)
 print(json.dumps({"module": e.__file__, "hit": hit, "peak": float(f.speeds.max()), "segments": len(f.segments)}))
 """
@@ -125,7 +125,7 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
     first = extract.extract(tiny_bag)
     assert len(first.segments) == 1 and len(list((tmp_path / "cache").glob("*.npz"))) == 1
     for segmentation in (SegmentationConfig(), SegmentationConfig(tau=400.0), SegmentationConfig(onset_lead_samples=0)):
-        config = PipelineConfig(segmentation=segmentation)
+        config = FrontEndConfig(segmentation=segmentation)
         cached = extract.extract(tiny_bag, config)
         fresh = extract.extract(tiny_bag, config, use_cache=False)
         assert len(list((tmp_path / "cache").glob("*.npz"))) == 1  # the same series served every configuration
@@ -133,8 +133,8 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
             [(s.start_ns, s.end_ns, s.speeds.tolist()) for s in fresh.segments]
         assert cached.counters == fresh.counters and len(cached.processing_ms) == len(cached.segments)
         assert np.array_equal(cached.geometry, fresh.geometry) and cached.geometry.shape == (len(cached.stamps), 5)
-    assert extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(tau=400.0))).segments == []
-    lead, paper = (extract.extract(tiny_bag, PipelineConfig(segmentation=SegmentationConfig(onset_lead_samples=n)))
+    assert extract.extract(tiny_bag, FrontEndConfig(segmentation=SegmentationConfig(tau=400.0))).segments == []
+    lead, paper = (extract.extract(tiny_bag, FrontEndConfig(segmentation=SegmentationConfig(onset_lead_samples=n)))
                    for n in (2, 0))
     assert lead.segments[0].start_ns < paper.segments[0].start_ns == int(first.stamps[
         np.searchsorted(first.stamps, paper.segments[0].start_ns)])
@@ -142,10 +142,10 @@ def test_segments_are_cut_anew_from_the_cached_series_exactly_as_without_the_cac
 
 def test_every_blobs_series_of_the_following_front_end_is_cached_with_the_followed_one(
         tmp_path: Path, tiny_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from carefulness_ros.core.pipeline import front_end
+    from carefulness_ros.core.front_end import preset
 
     monkeypatch.setenv("CAREFULNESS_CACHE", str(tmp_path / "cache"))
-    config = front_end("default")
+    config = preset("default")
     fresh = extract.extract(tiny_bag, config, use_cache=False)
     extract.extract(tiny_bag, config)
     cached = extract.extract(tiny_bag, config)
@@ -153,4 +153,4 @@ def test_every_blobs_series_of_the_following_front_end_is_cached_with_the_follow
     assert fresh.speeds_all.shape == fresh.speeds.shape and np.array_equal(cached.speeds_all, fresh.speeds_all)
     assert [(s.start_ns, s.end_ns) for s in cached.segments] == [(s.start_ns, s.end_ns) for s in fresh.segments]
     assert len(fresh.segments) == 1
-    assert len(extract.extract(tiny_bag, front_end("every-blob")).speeds_all) == 0  # without following: one series
+    assert len(extract.extract(tiny_bag, preset("paper")).speeds_all) == 0  # without following: one series

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from carefulness_ros.core.synth.session import scenario_sessions
 from carefulness_ros.io.synthetic import WriteOptions, write_sessions
+from carefulness_ros.synth.session import scenario_sessions
 from tests.conftest import cli
 
 DATA = {"mcap": "*.mcap", "sqlite3": "*.db3"}
@@ -203,7 +203,7 @@ def _metadata_counts(bag: Path) -> dict[str, int]:
 def test_bag_info_of_an_intact_and_a_damaged_bag(pristine, tmp_path: Path) -> None:
     storage, good = pristine
     counts = _metadata_counts(good)  # as rosbags' writer recorded them
-    result = cli("bag-info", str(good), "--json")
+    result = cli("bag-info", str(good), "--json", "-")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
     assert info["storage"] == storage and info["damage"] == ""

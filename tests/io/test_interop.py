@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from carefulness_ros.core.flow import FlowConfig
-from carefulness_ros.core.pipeline import PipelineConfig
+from carefulness_ros.core.front_end import FrontEndConfig
 from carefulness_ros.io.bags import FrameClock, ReadReport, open_reader, raw_header_stamp, with_header_stamp
 from carefulness_ros.io.errors import BagError
 from carefulness_ros.io.extract import BagFeatures, extract
@@ -57,7 +57,7 @@ def assert_pattern_found(f: BagFeatures, frames: int) -> None:
 
 # What is tested is the reading; DIS ultrafast finds the same segment as Farnebäck here in a quarter of the time
 # (the CLI tests run the default Farnebäck).
-FAST = PipelineConfig(flow=FlowConfig(method="dis", dis_preset="ultrafast"))
+FAST = FrontEndConfig(flow=FlowConfig(method="dis", dis_preset="ultrafast"))
 
 
 def _read(bag: Path, topic: str | None = None) -> BagFeatures:
@@ -392,8 +392,9 @@ def test_train_on_foreign_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str
             write_split(tmp_path / "c", [camera_stream(TOPIC, moving_pattern(*SMALL, 10, moves=2), 10,
                                                        encoding="bgr8")], 3)]
     csvs = [_csv(tmp_path / f"{k}.csv", 2, ("C", "NC"), f"s{k}") for k in range(3)]
-    status, out, err = _command(capsys, "train", *map(str, bags), "--annotations", *map(str, csvs), "--out",
-                                str(tmp_path / "model"), "--epochs", "2", "--workers", "1")
+    per_bag = [a for c in csvs for a in ("--annotations", str(c))]
+    status, out, err = _command(capsys, "train", *map(str, bags), *per_bag, "--out", str(tmp_path / "model"),
+                                "--epochs", "2", "--workers", "1")
     assert status == 0, err
     assert "3 bags: 6 annotated transports, 6 matched to a segment, 0 unmatched" in out
     assert err == [f"carefulness train: {bags[0]}: the header stamps of {TOPIC} are zero from frame 1 on, so frames "

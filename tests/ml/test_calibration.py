@@ -12,7 +12,8 @@ import torch
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, reliability
 from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.infer import CarefulnessClassifier
-from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
+from carefulness_ros.ml.recipe import ModelConfig
 from carefulness_ros.ml.store import load_model, save_model
 
 

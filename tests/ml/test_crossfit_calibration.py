@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from carefulness_ros.ml.model import CarefulnessBiLSTM
+from carefulness_ros.ml.recipe import TrainConfig
 from carefulness_ros.ml.store import LoadedModel
-from carefulness_ros.ml.train import Sample, TrainConfig, crossfit_folds, split_samples, train
+from carefulness_ros.ml.train import Sample, crossfit_folds, split_samples, train
 
 
 def _subjects(n: int, per_subject: int, seed: int, flip: float = 0.0) -> list[Sample]:

@@ -11,9 +11,10 @@ import pytest
 import torch
 
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
-from carefulness_ros.ml.model import CarefulnessBiLSTM, CarefulnessEnsemble, ModelConfig, Normalization, members_of
+from carefulness_ros.ml.model import CarefulnessBiLSTM, CarefulnessEnsemble, Normalization, members_of
+from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
 from carefulness_ros.ml.store import MAX_MEMBERS, load_model, save_model
-from carefulness_ros.ml.train import TrainConfig, split_samples, train
+from carefulness_ros.ml.train import split_samples, train
 from tests.ml.test_training_options import _kinematic
 
 
@@ -87,14 +88,3 @@ def test_fine_tuning_an_ensemble_starts_each_member_from_one_of_the_init_models(
                 assert torch.equal(member.state_dict()[key], value)
     with pytest.raises(ValueError, match="init model"):
         train(*parts, still, ModelConfig(bidirectional=False, members=2), progress=False, init=init)
-
-
-def test_the_cli_bounds_agree_with_the_model_store() -> None:
-    from carefulness_ros.cli import train_cmd
-    from carefulness_ros.ml import train as ml_train
-
-    assert train_cmd.MAX_MEMBERS == MAX_MEMBERS and 1 <= train_cmd.MEMBERS <= MAX_MEMBERS
-    assert set(train_cmd.CALIBRATIONS) == set(ml_train.CALIBRATIONS)
-    from carefulness_ros.ml.inputs import INPUTS
-
-    assert train_cmd.NETWORK_INPUTS == INPUTS and set(train_cmd.INPUTS) <= set(INPUTS)

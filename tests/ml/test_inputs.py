@@ -11,9 +11,10 @@ import torch
 
 from carefulness_ros.ml.infer import CarefulnessClassifier
 from carefulness_ros.ml.inputs import input_channels
-from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
+from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
 from carefulness_ros.ml.store import load_model, save_model
-from carefulness_ros.ml.train import TrainConfig, split_samples, train
+from carefulness_ros.ml.train import split_samples, train
 from tests.ml.test_training_options import _kinematic
 
 CHANNELS = ("speed", "elapsed", "path")

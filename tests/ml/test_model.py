@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from carefulness_ros.core.synth.session import plan_session, scenario_sessions
 from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
-from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
+from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
 from carefulness_ros.ml.store import load_model, save_model
-from carefulness_ros.ml.train import Sample, TrainConfig, split_samples, train
+from carefulness_ros.ml.train import Sample, split_samples, train
+from carefulness_ros.synth.session import plan_session, scenario_sessions
 
 
 def test_output_does_not_depend_on_padding() -> None:
@@ -144,7 +145,7 @@ def test_each_shipped_model_loads_and_records_the_flow_it_was_trained_on(method:
 
     assert model_for(method, None) == SHIPPED_MODELS[method]
     clf = CarefulnessClassifier(SHIPPED_MODELS[method])
-    assert clf.model.card["features"]["flow_method"] == method
+    assert clf.model.flow_method == method
     assert clf.model.card["training"]["seed"] == 0 and clf.model.card["metrics"]["test"]["sequences"] > 100
     p = clf.predict(np.linspace(5.0, 80.0, 30, dtype=np.float32))
     assert p.label in ("C", "NC") and 0.0 <= p.p_careful <= 1.0

@@ -11,13 +11,13 @@ import torch
 
 from carefulness_ros.core.annotations import Annotation
 from carefulness_ros.core.segmentation import Segment
-from carefulness_ros.core.synth.session import plan_session, scenario_sessions
 from carefulness_ros.io.bags import ReadReport
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.curve import learning_curve
 from carefulness_ros.ml.infer import CarefulnessClassifier, pad
-from carefulness_ros.ml.model import CarefulnessBiLSTM, ModelConfig, Normalization
+from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
 from carefulness_ros.ml.prefixes import prefix_accuracy, samples_at_fraction, samples_at_time
+from carefulness_ros.ml.recipe import ModelConfig
 from carefulness_ros.ml.store import LoadedModel, load_model, save_model
 from carefulness_ros.ml.train import (
     Sample,
@@ -29,6 +29,7 @@ from carefulness_ros.ml.train import (
     stretch,
     train,
 )
+from carefulness_ros.synth.session import plan_session, scenario_sessions
 
 S = 1_000_000_000
 

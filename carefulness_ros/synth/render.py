@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from carefulness_ros.core.synth.flat import FlatSessionRenderer
-from carefulness_ros.core.synth.session import SessionPlan, SessionRenderer
+from carefulness_ros.synth.flat import FlatSessionRenderer
+from carefulness_ros.synth.session import SessionPlan, SessionRenderer
 
 
 def session_renderer(plan: SessionPlan) -> SessionRenderer | FlatSessionRenderer:

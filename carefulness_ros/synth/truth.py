@@ -60,26 +60,3 @@ def hand_track(renderer: _PosedRenderer, camera: Any, times_s: Sequence[float], 
     uv, depth = camera.project(hands)
     stamps = origin_ns + np.round(np.asarray(times_s, float) * NS_PER_S).astype(np.int64)
     return HandTrack(stamps, np.asarray(uv, float) * scale, np.asarray(depth, float))
-
-
-def segments_of(stamps_ns: np.ndarray, speed: np.ndarray, tau: float, min_duration_s: float = 1.0,
-                max_gap_s: float = 0.5) -> list[tuple[int, int]]:
-    """(start_ns, end_ns) of the runs of speed above tau lasting at least min_duration_s (the paper's rule).
-
-    end_ns is the stamp of the first sample below tau, as the segmentation stage reports it.
-    """
-    out: list[tuple[int, int]] = []
-    start: int | None = None
-    last: int | None = None
-    for s, v in zip((int(x) for x in stamps_ns), speed, strict=True):
-        if start is not None and last is not None and (s - last) / NS_PER_S > max_gap_s:
-            start = None
-        if v > tau:
-            if start is None:
-                start = s
-        elif start is not None:
-            if (s - start) / NS_PER_S >= min_duration_s - 1e-3:
-                out.append((start, s))
-            start = None
-        last = s
-    return out

@@ -6,7 +6,7 @@ Table 16 (8 and 8); light (167 g) and heavy (667 g) glasses in both classes. Dat
 G1 (5: Shelves and Simple Table) and G2 (6: Shelves and Advanced Table), as in the paper's counts.
 The variation datasets `vtune` (training subjects, for choosing front-end defaults), `variation` (held out)
 and `still` (held out, nobody moving) draw each session's Variation knobs as documented in
-core/synth/variation.py.
+synth/variation.py.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from carefulness_ros.core.synth.kinematics import (
+from carefulness_ros.synth.kinematics import (
     SCENARIO_EFFECTS,
     CarefulnessEffect,
     MovementTiming,
@@ -31,8 +31,8 @@ from carefulness_ros.core.synth.kinematics import (
     speed_profile,
     transport_timing,
 )
-from carefulness_ros.core.synth.room import build_room, lighting
-from carefulness_ros.core.synth.scene import (
+from carefulness_ros.synth.room import build_room, lighting
+from carefulness_ros.synth.scene import (
     HEIGHT,
     SCENARIOS,
     SHOULDER_Y,
@@ -48,7 +48,7 @@ from carefulness_ros.core.synth.scene import (
     make_layout,
     random_camera,
 )
-from carefulness_ros.core.synth.variation import Variation, draw_variation
+from carefulness_ros.synth.variation import Variation, draw_variation
 
 GRIP = np.array([0.0, 0.05, 0.045])  # hand grip point relative to the glass base (towards the person)
 MAX_SWING_M = 0.25  # the elbow's counter-motion stays within this of where the arm would put it
@@ -360,7 +360,7 @@ def _variation_sessions(name: str, seed: int) -> list[SessionSpec]:
 
 def dataset_sessions(name: str, seed: int = 0) -> list[SessionSpec]:
     """The paper-like datasets 'train' (14 subjects), 'g1' / 'g2' (evaluation groups of new subjects), and the
-    variation datasets 'vtune', 'variation', 'still' (core/synth/variation.py says which is which)."""
+    variation datasets 'vtune', 'variation', 'still' (synth/variation.py says which is which)."""
     if name in ("vtune", "variation", "flat", "still"):
         return _variation_sessions(name, seed)
     specs: list[SessionSpec] = []

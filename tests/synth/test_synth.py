@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import mannwhitneyu
 
 from carefulness_ros.core.segmentation import asymmetry
-from carefulness_ros.core.synth.session import SessionRenderer, dataset_sessions, plan_session, scenario_sessions
+from carefulness_ros.synth.session import SessionRenderer, dataset_sessions, plan_session, scenario_sessions
 
 
 @pytest.mark.parametrize(("scenario", "transports"), [("shelves", 32), ("simple_table", 32), ("advanced_table", 16)])

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 from carefulness_msgs.msg import CarefulnessLabel, MotionSegment
-from diagnostic_msgs.msg import DiagnosticArray
 
 from carefulness_ros.core.early import EarlyLabel
 from carefulness_ros.eval.offline import BagOutcome
@@ -28,14 +27,16 @@ from carefulness_ros.io.errors import BagError, ImageError
 from carefulness_ros.io.images import message_to_gray, stamp_ns, time_ns
 from carefulness_ros.io.typestore import typestore
 from carefulness_ros.ros import qos
-from carefulness_ros.ros.launcher import PIPELINE, GraphOptions, Launcher
+from carefulness_ros.ros.graph import CLASSIFIER, OPTICAL_FLOW, PIPELINE
+from carefulness_ros.ros.launcher import GraphOptions, Launcher
+from carefulness_ros.ros.probe import GraphProbe
 from carefulness_ros.ros.replay import BagPlayer
 from carefulness_ros.ros.spin import spinning
 
 GRAPH_TOPICS = ("carefulness/flow", "carefulness/velocity", "carefulness/segments", "carefulness/open_segment")
 READY_TIMEOUT_S = 30.0
 SETTLE_S = 3.0
-# camera frames the optical_flow node's subscription holds here (live: 1); a recorded bag's frames are all wanted
+# camera frames the optical flow node's subscription holds here (live: 1); a recorded bag's frames are all wanted
 CAMERA_QUEUE_DEPTH = 10
 # how long the flow node's diagnostics (1 Hz) may take to report the last frames it received
 FRAMES_REPORT_S = 3.0
@@ -73,12 +74,12 @@ def evaluate_through_ros(bag: Path, model: Path | None, topic: str | None = None
     first = opening.stamp_ns
     compressed = image_type == COMPRESSED
     params: dict[str, list[tuple[str, str]]] = {
-        "optical_flow": [("image_transport", "compressed" if compressed else "raw"),
-                         ("camera_queue_depth", str(CAMERA_QUEUE_DEPTH))]}
+        OPTICAL_FLOW: [("image_transport", "compressed" if compressed else "raw"),
+                       ("camera_queue_depth", str(CAMERA_QUEUE_DEPTH))]}
     if model is not None:
-        params["classifier"] = [("model", str(model))]
+        params[CLASSIFIER] = [("model", str(model))]
     if flow_method:
-        params["optical_flow"].append(("flow.method", flow_method))
+        params[OPTICAL_FLOW].append(("flow.method", flow_method))
     launcher = Launcher(GraphOptions(nodes=PIPELINE, node_params=params,
                                      params_file=str(params_file) if params_file else None), restart=False,
                         log=log or (lambda line: None))
@@ -110,35 +111,31 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
     def on_segment(msg: Any) -> None:
         rec.segments[stamp_ns(msg.header)] = np.asarray(msg.speed, np.float32)
 
-    flow_frames = [0]
+    probe = GraphProbe(player)
 
-    def on_diagnostics(msg: Any) -> None:
-        for status in msg.status:
-            if "optical flow" in status.name:
-                flow_frames[0] = max(flow_frames[0], *(int(kv.value) for kv in status.values if kv.key == "frames"))
+    def flow_frames() -> int:
+        return probe.counter("optical flow", "frames")
 
     label_sub = player.create_subscription(CarefulnessLabel, "carefulness/labels", on_label, qos.LABELS)
     early_sub = player.create_subscription(CarefulnessLabel, "carefulness/early_labels", rec.early.append,
                                            qos.LABELS)
     player.create_subscription(MotionSegment, "carefulness/segments", on_segment, qos.STAGE)
-    player.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     try:
         launcher.start()
         deadline = time.monotonic() + READY_TIMEOUT_S
         pub = player.publisher_for(image_topic)
-        while not (pub.get_subscription_count() >= 1 and label_sub.get_publisher_count() >= 1
-                   and early_sub.get_publisher_count() >= 1
-                   and all(player.count_publishers(t) >= 1 and player.count_subscribers(t) >= 1
-                           for t in GRAPH_TOPICS)):
-            if launcher.failed or time.monotonic() > deadline:
-                raise BagError(f"the node graph did not come up ({launcher.failed or 'timeout after 30 s'})")
-            time.sleep(0.05)
+        try:
+            probe.wait_linked(GRAPH_TOPICS, lambda: pub.get_subscription_count() >= 1 and
+                              label_sub.get_publisher_count() >= 1 and early_sub.get_publisher_count() >= 1,
+                              lambda: launcher.failed, READY_TIMEOUT_S)
+        except TimeoutError as err:
+            raise BagError(f"the node graph did not come up ({err})") from None
         # Best-effort DDS loses the first samples after matching. Losing frame 0 would shift the 15 Hz grid by a
         # camera frame, so the first frame is sent until the flow node has it; when playback starts with the
         # same frame, the stage drops it as a duplicate stamp and the grid is the offline one.
-        while flow_frames[0] < 1:
+        while flow_frames() < 1:
             if launcher.failed or time.monotonic() > deadline:
-                raise BagError(f"the optical_flow node never received a frame ({launcher.failed or 'timeout'})")
+                raise BagError(f"the {OPTICAL_FLOW} node never received a frame ({launcher.failed or 'timeout'})")
             player.publish_first()
             time.sleep(0.2)
         primed = _settled(flow_frames)  # the priming frames that arrived (DDS loses some of them, by design)
@@ -151,24 +148,24 @@ def _play(player: BagPlayer, launcher: Launcher, image_topic: str, rec: _Recordi
                 count, quiet_since = len(rec.labels), time.monotonic()
         sent = player.report.read  # only the image topic is played
         reported_by = time.monotonic() + FRAMES_REPORT_S
-        while flow_frames[0] - primed < sent and time.monotonic() < reported_by and not launcher.failed:
+        while flow_frames() - primed < sent and time.monotonic() < reported_by and not launcher.failed:
             time.sleep(0.1)
-        if flow_frames[0] - primed < sent:
-            player.report.note(f"{sent - flow_frames[0] + primed} of {sent} camera frames did not reach the "
-                               "optical_flow node (best-effort link under load), so labels may differ from offline "
-                               "evaluation; replay slower with --rate")
+        if flow_frames() - primed < sent:
+            player.report.note(f"{sent - flow_frames() + primed} of {sent} camera frames did not reach the "
+                               f"{OPTICAL_FLOW} node (best-effort link under load), so labels may differ from "
+                               "offline evaluation; replay slower with --rate")
         return player.report
     finally:
         launcher.stop()
 
 
-def _settled(count: list[int]) -> int:
-    """count[0] once the flow node's diagnostics (1 Hz) have reported the same value for FRAMES_SETTLE_S."""
-    value, since = count[0], time.monotonic()
+def _settled(count: Callable[[], int]) -> int:
+    """count() once the flow node's diagnostics (1 Hz) have reported the same value for FRAMES_SETTLE_S."""
+    value, since = count(), time.monotonic()
     while time.monotonic() - since < FRAMES_SETTLE_S:
         time.sleep(0.1)
-        if count[0] != value:
-            value, since = count[0], time.monotonic()
+        if count() != value:
+            value, since = count(), time.monotonic()
     return value
 
 

@@ -8,7 +8,7 @@ y ≈ 1.18. The hand works at 0.6–1.0 m from the camera, where 1 px ≈ 2.5–
 0.5 m/s moves at about 130–200 px/s and a 40 cm transport spans about 100–160 px. Each session draws
 a slightly different camera pose (±2.5° in pitch and yaw, ±1.5° in roll, ±3 cm in position).
 
-A Variation (core/synth/variation.py) adds what real cameras, rooms and people do differently; its defaults
+A Variation (synth/variation.py) adds what real cameras, rooms and people do differently; its defaults
 draw exactly the frames drawn without one.
 """
 
@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from carefulness_ros.core.synth.variation import Variation
+from carefulness_ros.synth.variation import Variation
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.synth.room import Lighting, Room
+    from carefulness_ros.synth.room import Lighting, Room
 
 WIDTH, HEIGHT = 320, 240
 HFOV_DEG = 64.0
@@ -247,7 +247,7 @@ class _Layer:
 class Renderer:
     """Draws frames of one session: static background once, the person and glass per frame.
 
-    `variation`, `room` and `lighting` (built by core/synth/room.py from a Variation) add the clutter, near
+    `variation`, `room` and `lighting` (built by synth/room.py from a Variation) add the clutter, near
     objects, passer-by, drawing mode, fresh noise and lighting changes; without them every frame is drawn
     exactly as before. `seed` keys the per-frame noise and lighting draws.
     """

@@ -1,6 +1,6 @@
 """The room around the iCub scene under a Variation: wall clutter, near objects, a passer-by and the lighting.
 
-Everything here is geometry and numbers (world metres, BGR colours); core/synth/scene.py draws it. Every
+Everything here is geometry and numbers (world metres, BGR colours); synth/scene.py draws it. Every
 random choice comes from generators seeded by (session seed, purpose), never from the scene's own generator,
 so a session with any knobs has the same furniture, person and timings as the same session without them.
 """
@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from carefulness_ros.core.synth.scene import HFOV_DEG, TABLE_X, TABLE_Y, TABLE_Z, Box, Camera, Quad
-from carefulness_ros.core.synth.variation import OCCLUDER_KINDS, Variation
+from carefulness_ros.synth.scene import HFOV_DEG, TABLE_X, TABLE_Y, TABLE_Z, Box, Camera, Quad
+from carefulness_ros.synth.variation import OCCLUDER_KINDS, Variation
 
 Color = tuple[int, int, int]
 # purposes of the seeded generators (the second element of their seed)
@@ -235,7 +235,7 @@ def floor_and_table(wall_z: float, camera: Camera) -> tuple[list[Box | Quad], li
 
 def _in_view(camera: Camera, u_frac: float, v_frac: float, depth: float) -> np.ndarray:
     """World point at image position (u_frac, v_frac) of the width/height (0..1) and `depth` along the axis."""
-    from carefulness_ros.core.synth.scene import HEIGHT, WIDTH
+    from carefulness_ros.synth.scene import HEIGHT, WIDTH
 
     f = camera.focal_px
     pc = np.array([(u_frac * WIDTH - WIDTH / 2) * depth / f, (HEIGHT / 2 - v_frac * HEIGHT) * depth / f, depth])

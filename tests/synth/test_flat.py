@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from carefulness_ros.core.synth.flat import FlatSessionRenderer
-from carefulness_ros.core.synth.scene import HEIGHT, SHOULDER_Y, SHOULDER_Z, WIDTH
-from carefulness_ros.core.synth.session import Movement, SessionPlan, plan_session, scenario_sessions
+from carefulness_ros.synth.flat import FlatSessionRenderer
+from carefulness_ros.synth.scene import HEIGHT, SHOULDER_Y, SHOULDER_Z, WIDTH
+from carefulness_ros.synth.session import Movement, SessionPlan, plan_session, scenario_sessions
 
 
 def _plan(scenario: str = "shelves", seed: int = 4, trials: int = 2, index: int = 0) -> SessionPlan:

@@ -23,7 +23,7 @@ workspace_distance_m        the camera slides along its axis: the person nearer 
 distractor_*                someone walking by at the back of the room, low contrast, behind the table
 ==========================  ===========================================================================
 
-The variation datasets (`dataset_sessions` in core/synth/session.py, `carefulness dataset --which`):
+The variation datasets (`dataset_sessions` in synth/session.py, `carefulness dataset --which`):
 
 - `vtune` — for choosing front-end defaults: 7 of the 14 TRAINING subjects (train-01, -03, ..., -13), new
   session seeds, one shortened session (6 trials) each of Shelves, Advanced Table and Simple Table.
@@ -85,7 +85,7 @@ class Variation:
     """How a synthetic session's camera, room and person differ from the plain iCub scene (defaults: no change)."""
 
     renderer: str = field("icub", "Renderer that draws the session: the iCub eye's 3D scene, or the flat 2D scene "
-                          "of core/synth/flat.py", choices=("icub", "flat"))
+                          "of synth/flat.py", choices=("icub", "flat"))
     clutter: float = field(0.0, "How much edge-rich clutter is on and at the back wall: 0 a bare wall (as before), "
                            "1 every place filled", 0.0, 1.0)
     clutter_style: str = field("a", "What the clutter is: 'a' bookcases with books, a door frame, posters; 'b' dark "
@@ -203,7 +203,7 @@ VARIATION_SETS: dict[str, dict[str, Any]] = {
         "distractor_speed_mps": Uniform(0.6, 1.0), "distractor_gap_m": _GAP,
         "distractor_contrast": Uniform(0.15, 0.30),
     },
-    "flat": {  # held out: drawn by the independent flat renderer (core/synth/flat.py), no knob of scene.py
+    "flat": {  # held out: drawn by the independent flat renderer (synth/flat.py), no knob of scene.py
         "renderer": "flat", "noise_sigma": Uniform(2.0, 4.0), "jpeg_quality": Integers(50, 80),
         "elbow_counter": Uniform(0.5, 1.5),
     },

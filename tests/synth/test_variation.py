@@ -13,15 +13,15 @@ import pytest
 
 from carefulness_ros.core.config import replace
 from carefulness_ros.core.errors import ConfigError
-from carefulness_ros.core.synth.scene import HEIGHT, WIDTH
-from carefulness_ros.core.synth.session import (
+from carefulness_ros.synth.scene import HEIGHT, WIDTH
+from carefulness_ros.synth.session import (
     SessionPlan,
     SessionRenderer,
     dataset_sessions,
     plan_session,
     scenario_sessions,
 )
-from carefulness_ros.core.synth.variation import VARIATION_SETS, Variation, draw_variation
+from carefulness_ros.synth.variation import VARIATION_SETS, Variation, draw_variation
 
 # sha256 (first 16 hex digits) of five frames of a one-trial session, computed with the renderer as it was
 # before Variation existed (commit 23c7edc), by the recipe of _digest below. Two were re-pinned when the trial

@@ -21,12 +21,12 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from carefulness_ros.core.synth.scene import HEIGHT, SHOULDER_Y, SHOULDER_Z, TABLE_X, TABLE_Y, TABLE_Z, WIDTH, Box
-from carefulness_ros.core.synth.scene import make_layout as plan_layout
-from carefulness_ros.core.synth.session import GRIP, Movement
+from carefulness_ros.synth.scene import HEIGHT, SHOULDER_Y, SHOULDER_Z, TABLE_X, TABLE_Y, TABLE_Z, WIDTH, Box
+from carefulness_ros.synth.scene import make_layout as plan_layout
+from carefulness_ros.synth.session import GRIP, Movement
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.synth.session import SessionPlan
+    from carefulness_ros.synth.session import SessionPlan
 
 Color = tuple[int, int, int]
 Pixel = tuple[int, int]
