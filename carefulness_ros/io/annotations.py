@@ -1,4 +1,10 @@
-"""Annotation CSV files: `start_s,end_s,movement,label`, seconds from the first camera frame."""
+"""Annotation CSV files: `start_s,end_s,movement,label`, seconds from the first camera frame.
+
+Where a bag's annotations come from, in this order: the CSV given for it (`--annotations`), else the bag's own
+MovementAnnotation topic, else a CSV found by name beside it: `BAG.csv` next to the bag directory `BAG` (what
+`synth` writes, and a natural name for `annotate BAG BAG.csv`), else `BAG/annotations.csv` inside it. A bag
+given as one file `NAME.mcap` or `NAME.db3` looks for `NAME.csv` beside it.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,14 @@ from carefulness_ros.io.errors import AnnotationError
 
 HEADER = ("start_s", "end_s", "movement", "label")
 OPTIONAL = ("subject", "scenario")
+INSIDE_NAME = "annotations.csv"  # the CSV inside a bag directory (the second place beside() looks)
+
+
+def beside(bag: Path) -> Path | None:
+    """The annotation CSV found by name for a bag that has no annotation topic and was given no CSV (the module's
+    rule): BAG.csv beside it, else BAG/annotations.csv; None when neither is a file."""
+    candidates = [bag.with_name(bag.name + ".csv"), bag / INSIDE_NAME] if bag.is_dir() else [bag.with_suffix(".csv")]
+    return next((c for c in candidates if c.is_file()), None)
 
 
 def write_csv(path: Path, annotations: Iterable[Annotation], origin_ns: int) -> None:

@@ -28,11 +28,12 @@ import numpy as np
 
 from carefulness_ros import __version__
 from carefulness_ros.core.annotations import Annotation
-from carefulness_ros.core.pipeline import FeaturePipeline, PipelineConfig
+from carefulness_ros.core.front_end import FrontEndConfig
+from carefulness_ros.core.pipeline import FeaturePipeline
 from carefulness_ros.core.segmentation import Segment, SegmentationConfig, Segmenter
-from carefulness_ros.io.annotations import read_csv
+from carefulness_ros.io.annotations import beside, read_csv, rows_outside, unlabelled_rows
 from carefulness_ros.io.bags import ReadReport, choose_image_topic, iter_frames, open_reader, read_annotations
-from carefulness_ros.io.errors import BagError, ImageError, IoError
+from carefulness_ros.io.errors import AnnotationError, BagError, ImageError, IoError
 from carefulness_ros.io.images import message_to_gray
 
 PACKAGE = "carefulness_ros"
@@ -156,7 +157,7 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def _cache_key(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None) -> str:
+def _cache_key(path: Path, config: FrontEndConfig, topic: str | None, annotations: Path | None) -> str:
     """The bag's files (names, sizes, mtimes), the configuration, the topic, the annotations and the code."""
     h = hashlib.sha256(code_fingerprint().encode())
     files = sorted(path.rglob("*")) if path.is_dir() else [path]
@@ -168,14 +169,16 @@ def _cache_key(path: Path, config: PipelineConfig, topic: str | None, annotation
     h.update(str(topic).encode())
     if annotations is not None and annotations.is_file():
         h.update(annotations.read_bytes())
+    elif annotations is None and (found := beside(path)) is not None:  # read when the bag has no topic
+        h.update(f"beside:{found.name}:".encode() + found.read_bytes())
     return h.hexdigest()[:32]
 
 
-def extract(path: Path, config: PipelineConfig | None = None, topic: str | None = None,
+def extract(path: Path, config: FrontEndConfig | None = None, topic: str | None = None,
             annotations: Path | None = None, use_cache: bool = True,
             on_frame: Callable[[], None] | None = None) -> BagFeatures:
     """Flow → velocity → segmentation over the bag's image topic; reads what it can of damaged bags."""
-    config = config or PipelineConfig()
+    config = config or FrontEndConfig()
     key = _cache_key(path, config, topic, annotations) if use_cache else ""
     cached = cache_dir() / f"{key}.npz"
     if use_cache and cached.is_file():
@@ -209,7 +212,7 @@ def segment_series(features: BagFeatures, config: SegmentationConfig) -> BagFeat
     return dataclasses.replace(features, segments=segments, processing_ms=processing, counters=counters)
 
 
-def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations: Path | None,
+def _extract(path: Path, config: FrontEndConfig, topic: str | None, annotations: Path | None,
              on_frame: Callable[[], None] | None) -> BagFeatures:
     cv2.setNumThreads(1)  # parallelism comes from one process per bag
     reader = open_reader(path)
@@ -260,11 +263,30 @@ def _extract(path: Path, config: PipelineConfig, topic: str | None, annotations:
                        f"{report.conversion_error}")
     if annotations is not None:
         gt = read_csv(annotations, origin)
+    elif not gt and (found := beside(path)) is not None:
+        gt = _read_beside(found, path, origin, (stamps[-1] - origin) / 1e9 if stamps else 0.0, report)
     counters = {f"flow_{k}": v for k, v in dataclasses.asdict(pipeline.flow.counters).items()}
     return BagFeatures(path, origin, np.asarray(stamps, np.int64), np.asarray(speeds, np.float32), [], [], gt,
                        report, frames, bad, counters, np.asarray(sample_ms, np.float32),
                        np.asarray(geometry, np.float32).reshape(-1, 5),
                        np.asarray(speeds_all if config.region.follow_radius > 0 else [], np.float32))
+
+
+def _read_beside(csv: Path, bag: Path, origin_ns: int, duration_s: float, report: ReadReport) -> list[Annotation]:
+    """The annotations of a CSV found by name beside a bag without an annotation topic (io.annotations.beside);
+    the reading notes which file it was, and rows outside the recording are an error (another bag's CSV)."""
+    annotations = read_csv(csv, origin_ns)
+    outside = [] if report.partial else rows_outside(csv, duration_s)
+    if outside:
+        line, start, end = outside[0]
+        raise AnnotationError(f"{csv}:{line}: the row {start:.2f}-{end:.2f} s lies outside the bag {bag} "
+                              f"(0.00-{duration_s:.2f} s), which has no annotation topic and took this CSV by its "
+                              "name; rename the CSV if it belongs to another bag, or give the right one with "
+                              "--annotations")
+    unlabelled = unlabelled_rows(csv)
+    skipped = f"; {len(unlabelled)} unlabelled transport rows skipped" if unlabelled else ""
+    report.note(f"annotations from {csv} (the bag has no annotation topic{skipped})")
+    return annotations
 
 
 def _save(f: BagFeatures, target: Path) -> None:
@@ -325,7 +347,7 @@ class ExtractOutcome:
     error: str = ""
 
 
-def _extract_job(job: tuple[Path, PipelineConfig, str | None, Path | None, bool]) -> ExtractOutcome:
+def _extract_job(job: tuple[Path, FrontEndConfig, str | None, Path | None, bool]) -> ExtractOutcome:
     path, config, topic, annotations, use_cache = job
     try:
         return ExtractOutcome(path, extract(path, config, topic, annotations, use_cache))
@@ -335,7 +357,7 @@ def _extract_job(job: tuple[Path, PipelineConfig, str | None, Path | None, bool]
         return ExtractOutcome(path, None, f"{path}: {type(err).__name__}: {err}")
 
 
-def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: str | None = None,
+def extract_many(bags: list[Path], config: FrontEndConfig | None = None, topic: str | None = None,
                  annotations: list[Path] | None = None, workers: int = 2, use_cache: bool = True,
                  progress: bool = True, desc: str = "extract") -> list[ExtractOutcome]:
     """extract() over many bags in a process pool, results in input order."""
@@ -343,7 +365,7 @@ def extract_many(bags: list[Path], config: PipelineConfig | None = None, topic: 
 
     from tqdm import tqdm
 
-    config = config or PipelineConfig()
+    config = config or FrontEndConfig()
     if use_cache:
         code_fingerprint()  # of the code this process runs, before the workers fork
     if annotations and len(annotations) != len(bags):

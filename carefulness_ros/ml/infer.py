@@ -11,15 +11,16 @@ import torch
 
 from carefulness_ros.ml.calibration import careful_probability
 from carefulness_ros.ml.inputs import input_channels
-from carefulness_ros.ml.model import LABELS, ModelConfig, Normalization
-from carefulness_ros.ml.shipped import DEFAULT_MODEL
+from carefulness_ros.ml.model import LABELS, Normalization
+from carefulness_ros.ml.recipe import ModelConfig
+from carefulness_ros.ml.shipped import shipped_model
 from carefulness_ros.ml.store import LoadedModel, load_model
 
 
 @dataclass(frozen=True)
 class Prediction:
     label: str  # "C" or "NC"
-    p_careful: float  # calibrated: σ(c/T) / (σ(c/T) + σ(nc/T)) with the model's temperature T
+    p_careful: float  # calibrated: σ(b + log σ(c/T) − log σ(nc/T)) with the model's temperature T and bias b
     scores: tuple[float, float]  # raw sigmoid activations (C, NC), before temperature scaling
 
     @property
@@ -50,7 +51,7 @@ class CarefulnessClassifier:
     """A loaded model ready to label segments."""
 
     def __init__(self, model: LoadedModel | Path | str | None = None) -> None:
-        self.model = model if isinstance(model, LoadedModel) else load_model(Path(model or DEFAULT_MODEL))
+        self.model = model if isinstance(model, LoadedModel) else load_model(Path(model) if model else shipped_model())
         self.model.module.eval()
 
     @property
@@ -74,7 +75,7 @@ class CarefulnessClassifier:
             return []
         logits = self.logits(sequences)
         scores = 1.0 / (1.0 + np.exp(-logits.astype(np.float64)))
-        p_careful = careful_probability(logits, self.model.temperature)
+        p_careful = careful_probability(logits, self.model.temperature, self.model.bias)
         return [Prediction(LABELS[0] if c >= nc else LABELS[1], float(p), (float(c), float(nc)))
                 for (c, nc), p in zip(scores, p_careful, strict=True)]
 

@@ -13,17 +13,17 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from carefulness_ros.ml.calibration import MAX_TEMPERATURE, MIN_TEMPERATURE
+from carefulness_ros.ml.calibration import MAX_BIAS, MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
 from carefulness_ros.ml.inputs import INPUTS
-from carefulness_ros.ml.model import LABELS, ModelConfig, Network, Normalization, build_network
+from carefulness_ros.ml.model import LABELS, Network, Normalization, build_network
+from carefulness_ros.ml.recipe import MAX_MEMBERS, ModelConfig
 
 if TYPE_CHECKING:
-    from carefulness_ros.core.pipeline import PipelineConfig
+    from carefulness_ros.core.front_end import FrontEndConfig
 
 FORMAT = "carefulness_ros.bilstm/1"
 MAX_MODEL_BYTES = 16 * 1024 * 1024  # the paper's network is ~40 kB; anything this big is not ours
-MAX_MEMBERS = 16  # of an ensemble
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,7 @@ class LoadedModel:
     sha256: str
     card: dict[str, Any]
     temperature: float = 1.0  # of the output logits, fitted on the validation split (cards without it: 1)
+    bias: float = 0.0  # added to the log-odds of careful by `carefulness calibrate` (cards without it: 0)
 
     @property
     def short_hash(self) -> str:
@@ -41,21 +42,16 @@ class LoadedModel:
 
     @property
     def flow_method(self) -> str:
-        """The optical-flow method its training features were computed with (cards before DIS: farneback)."""
-        return str(self.card.get("features", {}).get("flow_method", "farneback"))
+        """The optical-flow method its training features were computed with."""
+        return self.front_end_config.flow.method
 
     @property
-    def front_end(self) -> str:
-        """The named front end its training features came from (cards before the change gate: paper)."""
-        return str(self.card.get("features", {}).get("front_end", "paper"))
+    def front_end_config(self) -> FrontEndConfig:
+        """The whole front-end configuration its training features came from (the card's features.front_end;
+        older cards: the preset, flow method and pipeline they record)."""
+        from carefulness_ros.core.front_end import from_record
 
-    @property
-    def front_end_config(self) -> PipelineConfig:
-        """The whole front-end configuration its training features came from (the card's features.pipeline);
-        cards without it: the named front end they record, with their flow method."""
-        from carefulness_ros.io.params_file import card_front_end
-
-        return card_front_end(self.card.get("features", {}))
+        return from_record(self.card.get("features", {}))
 
 
 def paths_for(path: Path) -> tuple[Path, Path]:
@@ -91,7 +87,7 @@ def save_model(path: Path, module: Network, normalization: Normalization,
 
 def _fail(path: Path, problem: str) -> ModelError:
     return ModelError(f"model {path}: {problem}; retrain it with 'carefulness train' or use the shipped "
-                      "models/carefulness_bilstm")
+                      "model carefulness_bilstm (leave --model out)")
 
 
 def load_model(path: Path) -> LoadedModel:
@@ -130,7 +126,7 @@ def load_model(path: Path) -> LoadedModel:
     pairs = zip(normalization.mean, normalization.std, strict=True)
     if not all(math.isfinite(m) and math.isfinite(s) and s > 0 for m, s in pairs):
         raise _fail(path, "the card's normalization is not finite and positive")
-    temperature = _temperature(path, card)
+    temperature, bias = _calibration(path, card)
     try:
         tensors = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as err:
@@ -148,7 +144,7 @@ def load_model(path: Path) -> LoadedModel:
     module.load_state_dict(tensors)
     module.eval()
     loaded = LoadedModel(module, normalization, str(card.get("name", weights.stem)), digest, card,
-                         temperature)
+                         temperature, bias)
     try:
         loaded.front_end_config  # noqa: B018 - checked once here, so later uses cannot fail
     except (AttributeError, TypeError, ValueError) as err:
@@ -156,16 +152,42 @@ def load_model(path: Path) -> LoadedModel:
     return loaded
 
 
-def _temperature(path: Path, card: dict[str, Any]) -> float:
-    """The card's calibration temperature; models trained before calibration have none and use 1."""
+def _calibration(path: Path, card: dict[str, Any]) -> tuple[float, float]:
+    """The card's calibration temperature and bias; models trained before calibration have none and use 1 and 0,
+    models calibrated before the bias use 0."""
     calibration = card.get("calibration", {})
     if not isinstance(calibration, dict):
         raise _fail(path, "the card's calibration is not an object")
-    try:
-        temperature = float(calibration.get("temperature", 1.0))
-    except (TypeError, ValueError) as err:
-        raise _fail(path, f"the card's calibration temperature is not a number ({err})") from err
-    if not (math.isfinite(temperature) and MIN_TEMPERATURE <= temperature <= MAX_TEMPERATURE):
-        raise _fail(path, f"the card's calibration temperature {temperature} is outside "
-                    f"[{MIN_TEMPERATURE}, {MAX_TEMPERATURE}]")
-    return temperature
+    values = []
+    for name, default, lo, hi in (("temperature", 1.0, MIN_TEMPERATURE, MAX_TEMPERATURE),
+                                  ("bias", 0.0, -MAX_BIAS, MAX_BIAS)):
+        try:
+            value = float(calibration.get(name, default))
+        except (TypeError, ValueError) as err:
+            raise _fail(path, f"the card's calibration {name} is not a number ({err})") from err
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise _fail(path, f"the card's calibration {name} {value} is outside [{lo}, {hi}]")
+        values.append(value)
+    return values[0], values[1]
+
+
+def save_calibrated(source: Path, out: Path, calibration: dict[str, Any]) -> Path:
+    """Write the model at `source` with the card's calibration replaced (and renamed after `out`) as `out`: the
+    weights are copied byte for byte, so the SHA-256 stays. Both files go through a temporary directory beside
+    `out` and the card comes last, so an interrupted write leaves no model that loads. Returns the card path."""
+    import os
+    import shutil
+    import tempfile
+
+    weights, card_path = paths_for(source)
+    out_weights, out_card = paths_for(out)
+    card = json.loads(card_path.read_text())
+    card.update(name=out_weights.stem, weights=out_weights.name, calibration=calibration)
+    out_card.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_card.parent, prefix=f".{out_card.stem}.") as tmp:
+        staged_weights, staged_card = Path(tmp) / out_weights.name, Path(tmp) / out_card.name
+        shutil.copyfile(weights, staged_weights)
+        staged_card.write_text(json.dumps(card, indent=2, sort_keys=False) + "\n")
+        os.replace(staged_weights, out_weights)
+        os.replace(staged_card, out_card)
+    return out_card

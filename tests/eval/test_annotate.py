@@ -6,6 +6,7 @@ import csv
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -126,3 +127,85 @@ def test_a_still_video_gives_a_header_only_draft_and_says_so(tmp_path: Path) -> 
     assert draft.csv.read_text().splitlines() == ["start_s,end_s,movement,label"]
     assert draft.sheets == [] and list((tmp_path / "still_sheets").iterdir()) == []
     assert "no movement was detected" in draft.index.read_text()
+
+
+def _axes_box(pixels: np.ndarray) -> tuple[int, int, int, int]:
+    """(left, right, top, bottom) pixel of a strip's axes: the columns and rows its black frame runs along."""
+    dark = pixels.max(axis=2) < 80
+    cols = np.flatnonzero(dark.sum(axis=0) > 0.5 * dark.sum(axis=0).max())
+    rows = np.flatnonzero(dark.sum(axis=1) > 0.5 * dark.sum(axis=1).max())
+    return int(cols.min()), int(cols.max()), int(rows.min()), int(rows.max())
+
+
+def _shaded(column: np.ndarray) -> bool:
+    """A movement's orange span (tab:orange at alpha 0.25 on white) fills most of this column of the axes."""
+    r, g, b = (column[:, k].astype(int) for k in range(3))
+    return bool(np.mean((r > 235) & (g > 195) & (g < 240) & (b > 160) & (b < 225)) > 0.4)
+
+
+def _blue_height(block: np.ndarray) -> float:
+    """How far up the axes (0 bottom, 1 top) the blue V(t) line reaches in these columns."""
+    r, b = block[..., 0].astype(int), block[..., 2].astype(int)
+    rows = np.flatnonzero(((b > 120) & (b > r + 60)).any(axis=1))
+    return 0.0 if not len(rows) else 1.0 - rows.min() / len(block)
+
+
+def test_the_index_shows_the_whole_bags_v_with_the_drafted_movements_and_what_they_missed(
+        synthetic: tuple[Path, Path], tmp_path: Path) -> None:
+    import dataclasses
+
+    from carefulness_ros.core.front_end import FrontEndConfig
+
+    bag, truth_csv = synthetic
+    base = FrontEndConfig()
+    config = dataclasses.replace(base, segmentation=dataclasses.replace(base.segmentation, min_duration_s=1.5))
+    draft = draft_annotations(bag, tmp_path / "draft.csv", config, progress=False)
+    rows = [(float(r["start_s"]), float(r["end_s"])) for r in _rows(draft.csv)]
+    truth = [(float(r["start_s"]), float(r["end_s"])) for r in _rows(truth_csv)]
+    missed = [m for m in truth if m[1] < draft.features.duration_s - 0.5
+              and not any(_overlap(m, row) > 0 for row in rows)]
+    assert rows and missed, (rows, truth)  # movements shorter than 1.5 s have no row
+    text = draft.index.read_text()
+    assert draft.strips == [tmp_path / "draft_vt" / "vt_001.png"]  # a short bag: one strip
+    assert 'src="draft_vt/vt_001.png"' in text and 'id="vt-1"' in text and 'href="#whole"' in text
+    assert all(f'<tr id="line-{i + 2}"><td>{i + 2} <a href="#vt-1">' in text for i in range(len(rows)))
+    with Image.open(draft.strips[0]) as png:
+        span = re.fullmatch(r"draft\.csv V\(t\) 0-(\d+) s", png.info["Title"])
+        pixels = np.asarray(png.convert("RGB"))
+    assert span and draft.features.duration_s <= int(span[1]) < draft.features.duration_s + 5  # to the end
+    left, right, top, bottom = _axes_box(pixels)
+    axes = pixels[top + 2:bottom - 1]
+
+    def column(t: float) -> int:
+        return round(left + (right - left) * t / int(span[1]))
+
+    for start, end in rows:  # every row's movement is shaded ...
+        assert _shaded(axes[:, column((start + end) / 2)]), (start, end)
+    for start, end in missed:  # ... and a movement the draft missed shows as an unshaded bump of V(t)
+        middle = column((start + end) / 2)
+        assert not _shaded(axes[:, middle]), (start, end)
+        assert _blue_height(axes[:, column(start):column(end) + 1]) > 0.1, (start, end)
+    assert _blue_height(axes[:, column(0.0) + 2:column(0.9)]) < 0.05  # at rest before the first movement
+
+
+def test_a_longer_bag_gets_one_strip_a_minute_each_linked_from_its_rows(synthetic: tuple[Path, Path], tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from carefulness_ros.eval import annotate
+
+    bag, _ = synthetic
+    monkeypatch.setattr(annotate, "STRIP_S", 6.0)  # this short session then needs several strips
+    draft = draft_annotations(bag, tmp_path / "long.csv", progress=False)
+    count = int(np.ceil(draft.features.duration_s / 6.0))
+    assert count >= 2 and [p.name for p in draft.strips] == [f"vt_{k + 1:03d}.png" for k in range(count)]
+    text = draft.index.read_text()
+    for i, row in enumerate(_rows(draft.csv)):
+        strip = 1 + int(float(row["start_s"]) // 6.0)
+        assert f'<tr id="line-{i + 2}"><td>{i + 2} <a href="#vt-{strip}">' in text
+        assert f'id="vt-{strip}"' in text
+    with Image.open(draft.strips[0]) as first, Image.open(draft.strips[-1]) as last:
+        assert first.info["Title"] == "long.csv V(t) 0-6 s"
+        assert last.info["Title"].startswith(f"long.csv V(t) {6 * (count - 1)}-")
+        assert last.width <= first.width  # the same seconds per pixel: the last strip stops after the recording
+    (tmp_path / "long_vt" / "vt_099.png").write_bytes(PNG_MAGIC)  # left by a draft of a longer bag
+    again = draft_annotations(bag, tmp_path / "long.csv", progress=False)
+    assert sorted((tmp_path / "long_vt").iterdir()) == again.strips
