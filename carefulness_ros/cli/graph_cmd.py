@@ -168,8 +168,9 @@ def run_demo(args: argparse.Namespace) -> int:
           f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'].lower()} discovery)"
           + (f", {args.duration:.0f} s" if args.duration else ", Ctrl-C to stop"), flush=True)
-    launcher = Launcher(options, log=lambda line: None if "INFO" not in line and "WARN" not in line
-                        and "ERROR" not in line else print(line, flush=True))
+    # the nodes' log lines and the launcher's own (a node that died and is restarted), not their debug output
+    shown = ("INFO", "WARN", "ERROR", "[launcher]")
+    launcher = Launcher(options, log=lambda line: print(line, flush=True) if any(s in line for s in shown) else None)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     argv = ["demo", *(["--ros-args", "-r", f"__ns:={options.namespace}"] if options.namespace else [])]

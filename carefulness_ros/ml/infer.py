@@ -19,7 +19,7 @@ from carefulness_ros.ml.store import LoadedModel, load_model
 
 @dataclass(frozen=True)
 class Prediction:
-    label: str  # "C" or "NC"
+    label: str  # "C" or "NC": the larger output unit; a calibration (temperature, bias) moves p_careful, never this
     p_careful: float  # calibrated: σ(b + log σ(c/T) − log σ(nc/T)) with the model's temperature T and bias b
     scores: tuple[float, float]  # raw sigmoid activations (C, NC), before temperature scaling
 

@@ -89,8 +89,9 @@ class SegmentationNode(Node):
         spacing = float(np.median(self._spacing))
         if abs(spacing * self._rate - 1.0) > RATE_TOLERANCE:
             self._monitor.warn("rate", f"V(t) arrives every {spacing * 1e3:.0f} ms, but flow.feature_rate_hz here is "
-                               f"{self._rate:g} Hz ({1e3 / self._rate:.0f} ms): give this node the optical flow "
-                               "node's flow.feature_rate_hz (or the camera is slower than that rate)", period_s=30.0)
+                               f"{self._rate:g} Hz ({1e3 / self._rate:.0f} ms): the camera or the optical flow node is "
+                               "slower than that rate, or this node was not given the optical flow node's "
+                               "flow.feature_rate_hz", period_s=30.0)
 
     def _publish_early(self, events: list[EarlyEvent], frame_id: str) -> None:
         if self._restart_notice is not None:
