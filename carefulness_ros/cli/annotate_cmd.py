@@ -39,7 +39,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from carefulness_ros.core.front_end import FrontEndConfig
-    from carefulness_ros.eval.annotate import draft_annotations
+    from carefulness_ros.eval.annotate import draft_annotations, strips_dir
 
     if args.out is None:
         raise UsageError("give the draft CSV to write after the bag: carefulness annotate BAG OUT_CSV")
@@ -54,8 +54,9 @@ def run(args: argparse.Namespace) -> int:
                               use_cache=not args.no_cache)
     if draft.features.report.partial:
         print(f"carefulness annotate: partly read: {draft.features.report.summary()}", file=sys.stderr)
-    print(f"wrote {draft.csv} ({len(draft.sheets)} movements to label), {draft.index} and "
-          f"{len(draft.sheets)} contact sheets in {draft.index.with_name(args.out.stem + '_sheets')}")
+    print(f"wrote {draft.csv} ({len(draft.sheets)} movements to label), {draft.index}, "
+          f"{len(draft.sheets)} contact sheets in {draft.index.with_name(args.out.stem + '_sheets')} and "
+          f"{len(draft.strips)} V(t) strips in {strips_dir(args.out)}")
     return 0
 
 

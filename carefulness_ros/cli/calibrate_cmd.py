@@ -128,6 +128,10 @@ def _lab_transports(args: argparse.Namespace, command: str) -> tuple[list[Path],
     return bags, classifier, data
 
 
+# an ECE this close to what a calibrated p_careful scores on as many transports is noise, not a shift to correct
+NOISE_MARGIN = 1.5
+
+
 def run(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.errors import UsageError, UserError
     from carefulness_ros.ml.recalibrate import Calibration, calibration_record, recalibrate
@@ -151,6 +155,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"ECE (10 bins) on these {result.transports} transports ({result.careful} careful): "
           f"{result.ece_before:.3f} before, {result.ece_after:.3f} after; a perfectly calibrated p_careful scores "
           f"about {result.ece_floor:.3f} on {result.transports} transports, so differences below that are noise")
+    if result.ece_before <= NOISE_MARGIN * result.ece_floor:
+        print(f"carefulness calibrate: warning: the model's ECE on these transports ({result.ece_before:.3f}) is "
+              f"within {NOISE_MARGIN:g}x the sampling floor ({result.ece_floor:.3f}): there is no miscalibration here "
+              "to correct, and such a fit made other people's ECE worse on fresh synthetic subjects (model card, "
+              "Recalibration); keep the original model unless more labelled movements show a shift", file=sys.stderr)
     if args.json and (wrote := write_json(args.json, record)):
         print(wrote)
     print(f"wrote {card} and {card.with_suffix('.safetensors').name} (the same weights and labels)")

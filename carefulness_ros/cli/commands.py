@@ -11,6 +11,7 @@ def add_parsers(sub: Any) -> None:
         annotate_cmd,
         baginfo_cmd,
         bench_cmd,
+        calibrate_cmd,
         eval_cmd,
         frontend_cmd,
         graph_cmd,
@@ -21,10 +22,12 @@ def add_parsers(sub: Any) -> None:
     import_cmd.add_parsers(sub)
     annotate_cmd.add_parser(sub)
     train_cmd.add_parser(sub)
+    calibrate_cmd.add_parser(sub)
     eval_cmd.add_parsers(sub)
     baginfo_cmd.add_parser(sub)
     graph_cmd.add_parsers(sub)
     # research and benchmark tools: left out of the main listing, listed apart in the epilog
     frontend_cmd.add_parser(sub)
     train_cmd.add_research_parsers(sub)
+    calibrate_cmd.add_research_parsers(sub)
     bench_cmd.add_parser(sub)

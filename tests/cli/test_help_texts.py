@@ -7,7 +7,7 @@ import argparse
 
 from carefulness_ros.cli.main import build_parser
 
-RESEARCH = {"frontend", "learning-curve", "ceiling", "bench"}
+RESEARCH = {"frontend", "learning-curve", "ceiling", "bench", "calibration-curve"}
 
 
 def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:

@@ -82,8 +82,8 @@ def test_every_command_refuses_a_bad_file_before_any_work(argv: list[str], tmp_p
     argv = [str(pattern_bags[0][0]) if a == "BAG" else str(tmp_path / "m") if a == "OUT" else a for a in argv]
     status, out, err = _command(capsys, *argv, "--params", str(path))
     assert status == 2
-    assert err == [f"carefulness {argv[0]}: --params {path}: region.magnitude is not a parameter of carefulness_velocity; "
-                   "did you mean region.magnitude_threshold?"]
+    assert err == [f"carefulness {argv[0]}: --params {path}: region.magnitude is not a parameter of "
+                   "carefulness_velocity; did you mean region.magnitude_threshold?"]
     assert not (tmp_path / "m.json").exists()
 
 

@@ -159,18 +159,9 @@ Run = Callable[..., tuple[int, str, str]]
 
 
 @pytest.fixture()
-def calibrate(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> Run:
-    """`carefulness ARGS...` in this process, with `calibrate` registered if commands.py does not list it yet."""
-    from carefulness_ros.cli import calibrate_cmd, commands, main
-
-    registered = commands.add_parsers
-
-    def with_calibrate(sub: object) -> None:
-        registered(sub)
-        if "calibrate" not in sub.choices:  # type: ignore[attr-defined]
-            calibrate_cmd.add_parser(sub)
-
-    monkeypatch.setattr(commands, "add_parsers", with_calibrate)
+def calibrate(capsys: pytest.CaptureFixture[str]) -> Run:
+    """`carefulness calibrate ARGS...` in this process."""
+    from carefulness_ros.cli import main
 
     def run(*argv: str) -> tuple[int, str, str]:
         status = main.run(["calibrate", *argv])
