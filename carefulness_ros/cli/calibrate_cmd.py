@@ -56,7 +56,7 @@ def add_parser(sub: Any) -> None:
     _add_data_arguments(p)
     p.add_argument("-o", "--out", type=Path, required=True, metavar="MODEL2",
                    help="model path prefix to write MODEL2.json and MODEL2.safetensors at (required)")
-    p.add_argument("--fit", choices=FIT_CHOICES, default="regularized",
+    p.add_argument("--fit", choices=FIT_CHOICES, default="temperature",
                    help="; ".join(f"{name}: {FITS[name]}" for name in FIT_CHOICES).replace("%", "%%")
                    + " (default: %(default)s)")
     add_json_option(p, "calibration record (the new card's calibration section)")
