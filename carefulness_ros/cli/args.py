@@ -10,6 +10,8 @@ from typing import Any
 
 # How every list option reads, said once in `carefulness --help` and in each list option's help
 LIST_RULE = "repeat the option for more, or give them comma-separated"
+# Where a bag's ground truth comes from without --annotations (io.annotations.beside)
+ANNOTATIONS_DEFAULT = "the bag's annotation topic, else BAG.csv beside the bag, else BAG/annotations.csv"
 
 
 def positive_float(text: str) -> float:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from carefulness_ros.cli.args import (
+    ANNOTATIONS_DEFAULT,
     add_list_option,
     add_path_list_option,
     add_research_parser,
@@ -21,7 +22,6 @@ if TYPE_CHECKING:
     from carefulness_ros.ml.infer import CarefulnessClassifier
     from carefulness_ros.ml.recalibrate import LabelledLogits
 
-ANNOTATIONS_DEFAULT = "the bag's annotation topic, else BAG.csv beside the bag, else BAG/annotations.csv"
 FIT_CHOICES = ("regularized", "temperature", "temperature-bias")
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from carefulness_ros.cli.args import (
+    ANNOTATIONS_DEFAULT,
     add_list_option,
     add_path_list_option,
     positive_float,
@@ -33,8 +34,7 @@ def add_parsers(sub: Any) -> None:
         "Ctrl-C (after printing what was computed).")
     p.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bags, or directories holding bags")
     add_path_list_option(p, "--annotations", metavar="CSV", help="a start_s,end_s,movement,label CSV per bag, in "
-                         "the bags' order", default="the bag's annotation topic, else BAG.csv beside the bag, else "
-                         "BAG/annotations.csv")
+                         "the bags' order", default=ANNOTATIONS_DEFAULT)
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only one)")
     p.add_argument("--model", type=Path, default=None,
                    help="model path prefix (default: the shipped model for --flow-method)")

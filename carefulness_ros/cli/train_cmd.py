@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from carefulness_ros.cli.args import (
+    ANNOTATIONS_DEFAULT,
     add_list_option,
     add_path_list_option,
     add_research_parser,
@@ -35,8 +36,7 @@ CEILING_SEEDS = (0, 1, 2, 3)
 def _add_data_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("inputs", nargs="+", type=Path, metavar="BAG_OR_DIR", help="bags, or directories holding bags")
     add_path_list_option(p, "--annotations", metavar="CSV", help="a start_s,end_s,movement,label CSV per bag, in "
-                         "the bags' order", default="the bag's annotation topic, else BAG.csv beside the bag, else "
-                         "BAG/annotations.csv")
+                         "the bags' order", default=ANNOTATIONS_DEFAULT)
     p.add_argument("--image-topic", default=None, help="image topic (default: the bag's only image topic)")
     p.add_argument("--workers", type=positive_int, default=2, help="processes for extraction (default: %(default)s)")
     p.add_argument("--no-cache", action="store_true", help="recompute optical flow even when cached")
