@@ -254,7 +254,15 @@ def _declared(node: str) -> dict[str, Any]:
     return names
 
 
+# Parameters of earlier releases that were removed because they lost on held-out data
+RETIRED = ("segmentation.valley_depth", "segmentation.valley_samples", "segmentation.valley_rise",
+           "region.follow_window", "flow.brightness_model")
+
+
 def _unknown(path: Path, name: str, nodes: list[str]) -> str:
+    if name in RETIRED:
+        return (f"{path}: {name} was removed from the front end (it lost on held-out data); delete it from the file, "
+                "the rest of the front end is as it was")
     known = sorted({n for node in nodes for n in _declared(node)})
     close = difflib.get_close_matches(name, known, n=1)
     hint = f"; did you mean {close[0]}?" if close else f"; {'/'.join(nodes)} declare {', '.join(known)}"

@@ -89,6 +89,8 @@ def test_every_field_of_every_stage_is_a_parameter(tmp_path: Path) -> None:
      "segmentation.sample_period_s is no longer a parameter: the segmentation node takes the period of V(t) from "
      "flow.feature_rate_hz"),
     ("", "holds no node entries"),
+    ("segmentation:\n  ros__parameters:\n    segmentation.valley_depth: 0.45\n",
+     "segmentation.valley_depth was removed from the front end (it lost on held-out data); delete it"),
     ("ros__parameters: {segmentation.tau: 6.0}\n", "must sit under a node name"),
 ])
 def test_a_bad_file_is_one_sentence_naming_the_file_and_the_parameter(tmp_path: Path, text: str, says: str) -> None:
