@@ -89,3 +89,24 @@ def random_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     save_model(path, CarefulnessBiLSTM(ModelConfig()), Normalization(30.0, 20.0),
                {"description": "untrained", "features": {"front_end": "default"}})
     return path
+
+
+@pytest.fixture(scope="session")
+def random_baseline_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A valid model with untrained weights that reads the person's baseline (V(t), elapsed and path relative to
+    it), with a prior far from the synthetic sessions' pace so that the baseline moves its outputs."""
+    import torch
+
+    from carefulness_ros.core.baseline import Baseline, BaselineConfig
+    from carefulness_ros.ml.model import CarefulnessBiLSTM, Normalization
+    from carefulness_ros.ml.recipe import ModelConfig
+    from carefulness_ros.ml.store import BaselineModel, save_model
+
+    torch.manual_seed(1)
+    path = tmp_path_factory.mktemp("models") / "untrained_baseline"
+    config = ModelConfig(inputs=("speed", "elapsed_rel", "path_rel"))
+    baseline = BaselineModel(BaselineConfig(window=3, prior_weight=1.0), Baseline(samples=60.0, path=200.0, peak=10.0))
+    save_model(path, CarefulnessBiLSTM(config), Normalization((30.0, 1.0, 1.0), (20.0, 0.5, 0.5)),
+               {"description": "untrained, reads the baseline", "features": {"front_end": "default"},
+                "baseline": baseline.to_record()})
+    return path

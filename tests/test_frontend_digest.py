@@ -1,7 +1,8 @@
 """What a user relies on did not change: the default and paper front ends' segments and labels on two sessions.
 
 tests/data/frontend_digest.json was written by tests/tools/frontend_digest.py with the code before the redesign
-of the front end's configuration; the same sessions, rendered here, must give the same digest (see
+of the front end's configuration and the model shipped then (tests/data/digest_model, the tool's default); the
+same sessions, rendered here and labelled by that model, must give the same digest (see
 tests/data/README.md for the whole G1+G2 and variation sets, checked the same way by hand).
 """
 

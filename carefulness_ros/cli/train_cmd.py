@@ -72,8 +72,10 @@ def _add_recipe_arguments(p: argparse.ArgumentParser) -> None:
                    help="a unidirectional (causal) LSTM instead of the paper's bidirectional one")
     add_list_option(p, "--channels", choices=INPUTS, metavar="CHANNEL",
                     help="what the network reads per sample: speed (V(t), the paper's only input), elapsed (samples "
-                    "since onset), path (V summed so far); derived from V causally, so provisional labels read the "
-                    "same", default=f"{','.join(m.inputs)}; with --init, the init model's")
+                    "since onset), path (V summed so far), and the same three over the person's baseline (speed_rel, "
+                    "elapsed_rel, path_rel: relative to the movements that ended before this one); derived from V "
+                    "causally, so provisional labels read the same",
+                    default=f"{','.join(m.inputs)}; with --init, the init model's")
     p.add_argument("--members", type=int, default=None, metavar="K",
                    help=f"train an ensemble of K networks, each stopped early on its own draw of validation "
                    f"subjects, and average their logits; 1 is the paper's single network (default: {m.members}; "
@@ -161,13 +163,6 @@ def _pipeline_config(args: argparse.Namespace) -> FrontEndConfig:
     from carefulness_ros.core.front_end import FrontEndConfig
 
     return resolve(args, FrontEndConfig())
-
-
-def _samples(args: argparse.Namespace, command: str) -> tuple[list[Path], list[Sample], MatchStats]:
-    """Extract the bags (cached) and collect their labelled sequences; UserError on unreadable bags."""
-    bags, features = _features(args, command)
-    samples, stats = _collect(args, features)
-    return bags, samples, stats
 
 
 def _features(args: argparse.Namespace, command: str,
@@ -276,15 +271,16 @@ def run(args: argparse.Namespace) -> int:
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.card import held_out_metrics, split_counts, training_card
     from carefulness_ros.ml.store import save_model
-    from carefulness_ros.ml.train import crossfit_folds, split_samples, train
+    from carefulness_ros.ml.train import collect_split, crossfit_folds, train
 
     torch.set_num_threads(1)
     config = _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     train_config, model_config = _configs(args, args.split, init)  # bad network options fail before any work
-    bags, samples, stats = _samples(args, "train")
+    bags, features = _features(args, "train")
+    _collect(args, features)  # says what matched; refuses data without a matched transport
     try:
-        splits = split_samples(samples, train_config)
+        _, stats, splits, baseline = collect_split(features, train_config, model_config, init)
     except ValueError as err:
         raise UserError(str(err)) from err
     train_set, val_set, test_set = splits
@@ -296,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"carefulness train: {err}; fitting the temperature on the validation split instead")
             train_config = replace(train_config, calibration="validation")
     try:
-        result = train(train_set, val_set, test_set, train_config, model_config, init=init)
+        result = train(train_set, val_set, test_set, train_config, model_config, init=init, baseline=baseline)
     except ValueError as err:  # e.g. too few subjects for the calibration folds
         raise UserError(str(err)) from err
     test = held_out_metrics(result, test_set)
@@ -327,12 +323,14 @@ def run_curve(args: argparse.Namespace) -> int:
 
     from carefulness_ros.cli.errors import UserError
     from carefulness_ros.ml.curve import learning_curve
+    from carefulness_ros.ml.train import collect_samples, training_baseline
 
     torch.set_num_threads(1)
     _pipeline_config(args)  # a bad --params file fails here, before any work
     init = _init_model(args)
     train_config, model_config = _configs(args, "random", init, CURVE_CALIBRATION)
-    _, samples, _ = _samples(args, "learning-curve")
+    _, features = _features(args, "learning-curve")
+    samples, _ = _collect(args, features)
     subjects = sorted({s.subject for s in samples})
     if args.test_subjects:
         unknown = sorted(set(args.test_subjects) - set(subjects))
@@ -348,10 +346,14 @@ def run_curve(args: argparse.Namespace) -> int:
         random.Random(args.seed).shuffle(order)
         test_subjects = set(order[:args.test_count])
     pool = [s for s in samples if s.subject not in test_subjects]
+    baseline = init.baseline if init is not None and init.baseline else training_baseline(pool, model_config)
+    if baseline is not None:  # every sample with its stream's baseline, the prior from the pool's movements
+        samples, _ = collect_samples(features, others_as_nc=args.others_as_nc, baseline=baseline)
+        pool = [s for s in samples if s.subject not in test_subjects]
     test = [s for s in samples if s.subject in test_subjects]
     try:
         curve = learning_curve(pool, test, args.sizes or list(CURVE_SIZES), init, train_config, args.draws,
-                               model_config=model_config)
+                               model_config=model_config, baseline=baseline)
     except ValueError as err:
         raise UserError(str(err)) from err
     curve["command"] = "carefulness learning-curve " + " ".join(sys.argv[2:])
@@ -399,9 +401,10 @@ def run_ceiling(args: argparse.Namespace) -> int:
     if len(subjects) < 3:
         raise UserError(f"ceiling holds out whole subjects and needs at least 3 (the data has {len(subjects)}: "
                         f"{' '.join(subjects)}); give it more people's sessions")
-    ideal_samples, _ = _collect(args, [i for i in ideal if i is not None])
+    ideal_bags = [i for i in ideal if i is not None]
+    _collect(args, ideal_bags)
     try:
-        splits = ceiling({"pipeline": samples, "ideal": ideal_samples}, args.seeds or list(CEILING_SEEDS),
+        splits = ceiling({"pipeline": features, "ideal": ideal_bags}, args.seeds or list(CEILING_SEEDS),
                          train_config, model_config, config.segmentation.sample_period_s)
     except ValueError as err:  # too few subjects for a split, one class only
         raise UserError(str(err)) from err

@@ -33,7 +33,8 @@ def held_out_metrics(result: TrainResult, test_set: Sequence[Sample]) -> dict[st
     if test:
         transports = [s for s in test_set if s.is_transport]
         test["prefixes"] = prefix_accuracy(CarefulnessClassifier(result.loaded()), [s.speeds for s in transports],
-                                           [s.label for s in transports])
+                                           [s.label for s in transports],
+                                           baselines=[s.baseline for s in transports])
     return test
 
 
@@ -58,6 +59,7 @@ def training_card(result: TrainResult, splits: tuple[Sequence[Sample], Sequence[
                      "epochs_run": len(result.history)},
         "init": None if init is None else {"name": init.name, "sha256": init.sha256, "path": str(init_path)},
         "calibration": result.calibration,
+        **({"baseline": result.baseline.to_record()} if result.baseline is not None else {}),
         "features": {"front_end": to_record(front_end), "params_file": str(params_file) if params_file else None},
         "metrics": {"test": test, "final_epoch": result.history[-1] if result.history else {}},
         "command": command,

@@ -9,7 +9,7 @@ from dataclasses import replace
 from tqdm import tqdm
 
 from carefulness_ros.ml.recipe import ModelConfig, TrainConfig
-from carefulness_ros.ml.store import LoadedModel
+from carefulness_ros.ml.store import BaselineModel, LoadedModel
 from carefulness_ros.ml.train import Sample, evaluate_samples, split_samples, train
 
 SIZES = (1, 2, 4)
@@ -18,12 +18,14 @@ VALIDATION_FRACTION = 0.2  # of the chosen subjects' sequences (stratified), for
 
 def learning_curve(pool: Sequence[Sample], test: Sequence[Sample], sizes: Sequence[int] = SIZES,
                    init: LoadedModel | None = None, config: TrainConfig | None = None, draws: int = 1,
-                   progress: bool = True, model_config: ModelConfig | None = None) -> dict[str, object]:
+                   progress: bool = True, model_config: ModelConfig | None = None,
+                   baseline: BaselineModel | None = None) -> dict[str, object]:
     """Train on 1, 2, 4, ... subjects drawn from `pool`, test on `test` (other subjects); mean over draws.
 
     Each draw shuffles the pool's subjects with its own seed and takes the first n of them, so the larger
     sets contain the smaller ones. Validation is a stratified 20 % of the chosen subjects' sequences. With
-    `init`, a point at 0 subjects is the init model as it is.
+    `init`, a point at 0 subjects is the init model as it is. A model reading the person's baseline needs the
+    samples collected with `baseline` (ml.train.training_baseline).
     """
     config = config or TrainConfig()
     subjects = sorted({s.subject for s in pool})
@@ -49,7 +51,7 @@ def learning_curve(pool: Sequence[Sample], test: Sequence[Sample], sizes: Sequen
                         val_fraction=VALIDATION_FRACTION)
         train_set, val_set, rest = split_samples(mine, split)
         result = train(train_set + rest, val_set, test, replace(config, seed=config.seed + d), model_config,
-                       progress=False, init=model)
+                       progress=False, init=model, baseline=baseline)
         rows.append(_row(n, d, name, sorted(chosen), len(train_set) + len(rest), len(val_set), result.best_epoch,
                          result.test))
     summary = []

@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from carefulness_ros.core.baseline import Baseline
 from carefulness_ros.ml.calibration import careful_probability
 from carefulness_ros.ml.inputs import input_channels
 from carefulness_ros.ml.model import LABELS, Normalization
 from carefulness_ros.ml.recipe import ModelConfig
 from carefulness_ros.ml.shipped import shipped_model
-from carefulness_ros.ml.store import LoadedModel, load_model
+from carefulness_ros.ml.store import BaselineModel, LoadedModel, load_model
 
 
 @dataclass(frozen=True)
@@ -39,10 +40,12 @@ def pad(sequences: Sequence[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
     return batch, lengths
 
 
-def network_input(sequences: Sequence[np.ndarray], config: ModelConfig,
-                  norm: Normalization) -> tuple[torch.Tensor, torch.Tensor]:
-    """V(t) sequences → the z-scored, zero-padded channels the network reads, with their lengths."""
-    x, lengths = pad([input_channels(s, config.inputs) for s in sequences])
+def network_input(sequences: Sequence[np.ndarray], config: ModelConfig, norm: Normalization,
+                  baselines: Sequence[Baseline | None] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """V(t) sequences (with the person's baseline each, for a model reading it) → the z-scored, zero-padded
+    channels the network reads, with their lengths."""
+    bases = baselines if baselines is not None else [None] * len(sequences)
+    x, lengths = pad([input_channels(s, config.inputs, b) for s, b in zip(sequences, bases, strict=True)])
     mask = torch.arange(x.shape[1])[None, :, None] < lengths[:, None, None]
     return norm.apply(x) * mask, lengths  # padding stays zero
 
@@ -62,22 +65,33 @@ class CarefulnessClassifier:
     def short_hash(self) -> str:
         return self.model.short_hash
 
+    @property
+    def baseline(self) -> BaselineModel | None:
+        """The person's baseline the model reads (its configuration and prior), None for one that reads none."""
+        return self.model.baseline
+
     @torch.inference_mode()
-    def logits(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
-        """(N, 2) raw logits of the C and NC units (no temperature)."""
+    def logits(self, sequences: Sequence[np.ndarray],
+               baselines: Sequence[Baseline | None] | None = None) -> np.ndarray:
+        """(N, 2) raw logits of the C and NC units (no temperature). A model that reads the person's baseline
+        gets its prior where no baseline is given."""
         if any(len(s) == 0 for s in sequences):
             raise ValueError("cannot classify an empty sequence")
-        x, lengths = network_input(sequences, self.model.module.config, self.model.normalization)
+        if self.model.baseline is not None:
+            prior = self.model.baseline.prior
+            baselines = [b or prior for b in (baselines or [None] * len(sequences))]
+        x, lengths = network_input(sequences, self.model.module.config, self.model.normalization, baselines)
         return self.model.module(x, lengths).numpy()
 
-    def predict_batch(self, sequences: Sequence[np.ndarray]) -> list[Prediction]:
+    def predict_batch(self, sequences: Sequence[np.ndarray],
+                      baselines: Sequence[Baseline | None] | None = None) -> list[Prediction]:
         if not sequences:
             return []
-        logits = self.logits(sequences)
+        logits = self.logits(sequences, baselines)
         scores = 1.0 / (1.0 + np.exp(-logits.astype(np.float64)))
         p_careful = careful_probability(logits, self.model.temperature, self.model.bias)
         return [Prediction(LABELS[0] if c >= nc else LABELS[1], float(p), (float(c), float(nc)))
                 for (c, nc), p in zip(scores, p_careful, strict=True)]
 
-    def predict(self, speeds: np.ndarray) -> Prediction:
-        return self.predict_batch([speeds])[0]
+    def predict(self, speeds: np.ndarray, baseline: Baseline | None = None) -> Prediction:
+        return self.predict_batch([speeds], [baseline])[0]

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from carefulness_ros.core.baseline import Baseline
 from carefulness_ros.ml.infer import CarefulnessClassifier
 
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # of the movement's samples seen
@@ -25,19 +26,21 @@ def samples_at_time(elapsed_s: float, rate_hz: float) -> int:
 
 def prefix_accuracy(classifier: CarefulnessClassifier, sequences: Sequence[np.ndarray], labels: Sequence[str],
                     rate_hz: float = 15.0, fractions: Sequence[float] = FRACTIONS,
-                    onsets_s: Sequence[float] = ONSETS_S) -> dict[str, object]:
+                    onsets_s: Sequence[float] = ONSETS_S,
+                    baselines: Sequence[Baseline | None] | None = None) -> dict[str, object]:
     """Accuracy of the label given what was seen of each transport, by fraction seen and by time since onset.
 
     The fields are those of the evaluation's `early_recognition` table: n, accuracy, of_final (accuracy over
     the final label's; issue 17's target is >= 0.9 at half of the movement); by time, a movement that has
     ended counts with its final label, and still_moving / accuracy_still_moving are those not yet ended.
+    A model that reads the person's baseline gets each transport's (`baselines`).
     """
     if len(sequences) != len(labels):
         raise ValueError(f"{len(sequences)} sequences for {len(labels)} labels")
     truth = list(labels)
 
     def correct(prefixes: list[np.ndarray]) -> list[bool]:
-        return [p.label == t for p, t in zip(classifier.predict_batch(prefixes), truth, strict=True)]
+        return [p.label == t for p, t in zip(classifier.predict_batch(prefixes, baselines), truth, strict=True)]
 
     def mean(values: Sequence[bool]) -> float | None:
         return round(sum(values) / len(values), 4) if values else None

@@ -90,9 +90,11 @@ def lab_transports(outcomes: Sequence[ExtractOutcome], classifier: CarefulnessCl
     """The logits of every annotated transport a segment of the bags detects (core.matching), as training has them."""
     from carefulness_ros.ml.train import collect_samples
 
-    samples, stats = collect_samples([o.features for o in outcomes if o.features is not None])
+    samples, stats = collect_samples([o.features for o in outcomes if o.features is not None],
+                                     baseline=classifier.baseline)
     transports = [s for s in samples if s.is_transport]
-    logits = classifier.logits([s.speeds for s in transports]) if transports else np.zeros((0, 2), np.float32)
+    logits = (classifier.logits([s.speeds for s in transports], [s.baseline for s in transports]) if transports
+              else np.zeros((0, 2), np.float32))
     return (LabelledLogits(np.asarray(logits, np.float64), np.array([s.label == "C" for s in transports], bool),
                            np.array([s.subject for s in transports], dtype=str)), stats)
 

@@ -28,8 +28,9 @@ class ModelConfig:
 
 
 # The shipped models' architecture (what `carefulness train` builds by default): five networks averaged, reading V(t)
-# with its elapsed samples and path so far. ModelConfig() itself is the paper's single network on V(t).
-SHIPPED_MODEL = ModelConfig(members=5, inputs=("speed", "elapsed", "path"))
+# with its elapsed samples and path so far, and the same three relative to the person's baseline (core.baseline).
+# ModelConfig() itself is the paper's single network on V(t).
+SHIPPED_MODEL = ModelConfig(members=5, inputs=("speed", "elapsed", "path", "speed_rel", "elapsed_rel", "path_rel"))
 
 
 @dataclass(frozen=True)

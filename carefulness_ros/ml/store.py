@@ -13,9 +13,11 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from carefulness_ros.core.baseline import Baseline, BaselineConfig, MovementBaseline
+from carefulness_ros.core.errors import ConfigError
 from carefulness_ros.ml.calibration import MAX_BIAS, MAX_TEMPERATURE, MIN_TEMPERATURE
 from carefulness_ros.ml.errors import ModelError
-from carefulness_ros.ml.inputs import INPUTS
+from carefulness_ros.ml.inputs import INPUTS, needs_baseline
 from carefulness_ros.ml.model import LABELS, Network, Normalization, build_network
 from carefulness_ros.ml.recipe import MAX_MEMBERS, ModelConfig
 
@@ -27,6 +29,24 @@ MAX_MODEL_BYTES = 16 * 1024 * 1024  # the paper's network is ~40 kB; anything th
 
 
 @dataclass(frozen=True)
+class BaselineModel:
+    """How a model that reads the person's baseline estimates it (core.baseline), and the prior it starts from."""
+
+    config: BaselineConfig
+    prior: Baseline
+
+    def to_record(self) -> dict[str, Any]:
+        return {**self.config.to_record(), "prior": self.prior.to_record()}
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> BaselineModel:
+        return cls(BaselineConfig.from_record(record), Baseline.from_record(record["prior"]))
+
+    def stage(self) -> MovementBaseline:
+        return MovementBaseline(self.prior, self.config)
+
+
+@dataclass(frozen=True)
 class LoadedModel:
     module: Network
     normalization: Normalization
@@ -35,6 +55,7 @@ class LoadedModel:
     card: dict[str, Any]
     temperature: float = 1.0  # of the output logits, fitted on the validation split (cards without it: 1)
     bias: float = 0.0  # added to the log-odds of careful by `carefulness calibrate` (cards without it: 0)
+    baseline: BaselineModel | None = None  # the card's `baseline`: for a model whose inputs read it
 
     @property
     def short_hash(self) -> str:
@@ -127,6 +148,7 @@ def load_model(path: Path) -> LoadedModel:
     if not all(math.isfinite(m) and math.isfinite(s) and s > 0 for m, s in pairs):
         raise _fail(path, "the card's normalization is not finite and positive")
     temperature, bias = _calibration(path, card)
+    baseline = _baseline(path, card, config)
     try:
         tensors = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as err:
@@ -144,12 +166,25 @@ def load_model(path: Path) -> LoadedModel:
     module.load_state_dict(tensors)
     module.eval()
     loaded = LoadedModel(module, normalization, str(card.get("name", weights.stem)), digest, card,
-                         temperature, bias)
+                         temperature, bias, baseline)
     try:
         loaded.front_end_config  # noqa: B018 - checked once here, so later uses cannot fail
     except (AttributeError, TypeError, ValueError) as err:
         raise _fail(path, f"the card's front-end configuration (features) is malformed ({err})") from err
     return loaded
+
+
+def _baseline(path: Path, card: dict[str, Any], config: ModelConfig) -> BaselineModel | None:
+    """The card's baseline (configuration and prior); required exactly when the inputs read it."""
+    record = card.get("baseline")
+    if not needs_baseline(config.inputs):
+        return None
+    if not isinstance(record, dict):
+        raise _fail(path, f"the card's inputs {list(config.inputs)} read the person's baseline but the card has none")
+    try:
+        return BaselineModel.from_record(record)
+    except (KeyError, TypeError, ValueError, ConfigError) as err:
+        raise _fail(path, f"the card's baseline is malformed ({err})") from err
 
 
 def _calibration(path: Path, card: dict[str, Any]) -> tuple[float, float]:

@@ -18,12 +18,13 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from carefulness_ros.core.baseline import Baseline, BaselineConfig, baselines_of, prior_of
 from carefulness_ros.core.evaluation import Confusion
 from carefulness_ros.core.matching import match, other_kind
 from carefulness_ros.io.extract import BagFeatures
 from carefulness_ros.ml.calibration import careful_probability, fit_temperature, negative_log_likelihood, reliability
 from carefulness_ros.ml.infer import CarefulnessClassifier, network_input
-from carefulness_ros.ml.inputs import input_channels
+from carefulness_ros.ml.inputs import input_channels, needs_baseline
 from carefulness_ros.ml.model import (
     LABELS,
     CarefulnessBiLSTM,
@@ -33,7 +34,7 @@ from carefulness_ros.ml.model import (
     members_of,
 )
 from carefulness_ros.ml.recipe import CALIBRATIONS, ModelConfig, TrainConfig
-from carefulness_ros.ml.store import LoadedModel
+from carefulness_ros.ml.store import BaselineModel, LoadedModel
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class Sample:
     bag: str
     kind: str = "transport"  # or the kind of the annotated movement it covers (reach, return, other): an NC example
     is_prefix: bool = False  # the first part of a movement, labelled as the whole (prefix augmentation)
+    baseline: Baseline | None = None  # the person's baseline when the movement started (models that read it)
 
     @property
     def is_transport(self) -> bool:
@@ -62,15 +64,22 @@ class MatchStats:
 
 
 
-def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False) -> tuple[list[Sample], MatchStats]:
+def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False,
+                    baseline: BaselineModel | None = None) -> tuple[list[Sample], MatchStats]:
     """Segments that detect an annotated transport (core.matching) become labelled training sequences.
 
     With `others_as_nc`, segments matching no transport that detect an annotated reaching, returning or
-    other movement are added as NC examples (the paper's network labels those NC).
+    other movement are added as NC examples (the paper's network labels those NC). With `baseline`, each
+    sample carries the person's baseline when it started: the bag's earlier segments, every one, as the
+    classifier node sees them (core.baseline).
     """
     samples: list[Sample] = []
     stats = MatchStats()
     for f in features:
+        bases: list[Baseline | None] = [None] * len(f.segments)
+        if baseline is not None:
+            bases = list(baselines_of([(g.start_ns, g.end_ns, g.speeds) for g in f.segments], baseline.prior,
+                                      baseline.config))
         matching = match(f.segments, f.annotations)
         transports = [i for i, a in enumerate(f.annotations) if a.is_transport]
         stats.transports += len(transports)
@@ -80,7 +89,8 @@ def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False)
         stats.other_segments += sum(m is None for m in matching.segment_to_transport)
         for ti, si in sorted(matching.transport_to_segment.items()):
             a = f.annotations[ti]
-            samples.append(Sample(f.segments[si].speeds, a.label, a.subject or f.path.name, a.scenario, str(f.path)))
+            samples.append(Sample(f.segments[si].speeds, a.label, a.subject or f.path.name, a.scenario, str(f.path),
+                                  baseline=bases[si]))
         if not others_as_nc:
             continue
         for si, matched in enumerate(matching.segment_to_transport):
@@ -89,9 +99,39 @@ def collect_samples(features: Sequence[BagFeatures], others_as_nc: bool = False)
             if kind is None:
                 continue
             near = min(f.annotations, key=lambda a: abs((a.start_ns + a.end_ns) - (seg.start_ns + seg.end_ns)))
-            samples.append(Sample(seg.speeds, "NC", near.subject or f.path.name, near.scenario, str(f.path), kind))
+            samples.append(Sample(seg.speeds, "NC", near.subject or f.path.name, near.scenario, str(f.path), kind,
+                                  baseline=bases[si]))
             stats.other_used += 1
     return samples, stats
+
+
+def training_baseline(train_set: Sequence[Sample], model_config: ModelConfig,
+                      config: BaselineConfig | None = None) -> BaselineModel | None:
+    """The baseline a model reading it is trained with: `config`, and as prior the estimate over the training
+    split's movements (transports and others). None for a model that reads no baseline."""
+    if not needs_baseline(model_config.inputs):
+        return None
+    config = config or BaselineConfig()
+    return BaselineModel(config, prior_of([s.speeds for s in train_set], config))
+
+
+def collect_split(features: Sequence[BagFeatures], config: TrainConfig, model_config: ModelConfig,
+                  init: LoadedModel | None = None
+                  ) -> tuple[list[Sample], MatchStats, tuple[list[Sample], list[Sample], list[Sample]],
+                             BaselineModel | None]:
+    """Samples, match counts, the split and the baseline of a training run. For a model reading the person's
+    baseline, the prior is the training split's (a fine-tuned model keeps its own unless refit_normalization)
+    and every sample carries its stream's baseline."""
+    samples, stats = collect_samples(features, others_as_nc=config.others_as_nc)
+    splits = split_samples(samples, config)
+    if init is not None and init.baseline is not None and not config.refit_normalization:
+        baseline: BaselineModel | None = init.baseline
+    else:
+        baseline = training_baseline(splits[0], model_config, init.baseline.config if init and init.baseline else None)
+    if baseline is not None:
+        samples, stats = collect_samples(features, others_as_nc=config.others_as_nc, baseline=baseline)
+        splits = split_samples(samples, config)
+    return samples, stats, splits, baseline
 
 
 def split_samples(samples: Sequence[Sample], config: TrainConfig) -> tuple[list[Sample], list[Sample], list[Sample]]:
@@ -130,7 +170,7 @@ def _targets(batch: Sequence[Sample]) -> torch.Tensor:
 
 
 def _inputs(batch: Sequence[Sample], config: ModelConfig, norm: Normalization) -> tuple[torch.Tensor, torch.Tensor]:
-    return network_input([s.speeds for s in batch], config, norm)
+    return network_input([s.speeds for s in batch], config, norm, [s.baseline for s in batch])
 
 
 def _weights(batch: Sequence[Sample], config: TrainConfig) -> torch.Tensor | None:
@@ -166,18 +206,20 @@ class TrainResult:
     member_epochs: list[int] = field(default_factory=list)  # best epoch of each member
     test: dict[str, object] = field(default_factory=dict)
     calibration: dict[str, object] = field(default_factory=lambda: {"temperature": 1.0})
+    baseline: BaselineModel | None = None  # what the samples' baselines were estimated with
 
     @property
     def temperature(self) -> float:
         return float(self.calibration["temperature"])  # type: ignore[arg-type]
 
     def loaded(self, name: str = "in-training") -> LoadedModel:
-        return LoadedModel(self.module, self.normalization, name, "", {}, self.temperature)
+        return LoadedModel(self.module, self.normalization, name, "", {}, self.temperature, baseline=self.baseline)
 
 
 def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequence[Sample],
           config: TrainConfig | None = None, model_config: ModelConfig | None = None,
-          progress: bool = True, init: LoadedModel | None = None) -> TrainResult:
+          progress: bool = True, init: LoadedModel | None = None,
+          baseline: BaselineModel | None = None) -> TrainResult:
     """Fit the network; the weights of the epoch with the lowest validation loss are kept.
 
     With `model_config.members` > 1, an ensemble: the first member is trained on `train_set` and stopped on
@@ -189,6 +231,8 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     `refit_normalization` z-scores with the new training data instead;
     epoch 0, the unchanged model, competes in early stopping, so fine-tuning never ends worse on validation).
     `config.calibration` then chooses the temperature stored with the model (CALIBRATIONS).
+    A model whose inputs read the person's baseline needs `baseline` (training_baseline) and samples collected
+    with it (collect_samples).
     """
     config = config or TrainConfig()
     if config.calibration not in CALIBRATIONS:
@@ -204,8 +248,13 @@ def train(train_set: Sequence[Sample], val_set: Sequence[Sample], test_set: Sequ
     model_config = model_config or ModelConfig()
     if not train_set or not val_set:
         raise ValueError("training needs non-empty training and validation sets")
+    if needs_baseline(model_config.inputs) and (baseline is None or any(
+            s.baseline is None for s in (*train_set, *val_set, *test_set))):
+        raise ValueError(f"the inputs {', '.join(model_config.inputs)} read the person's baseline: collect the "
+                         "samples with one (ml.train.training_baseline)")
     folds = crossfit_folds(list(train_set) + list(val_set), config) if config.calibration == "crossfit" else []
     result = _fit_members(train_set, val_set, config, model_config, progress, init)
+    result.baseline = baseline if needs_baseline(model_config.inputs) else None
     if config.calibration == "validation":
         result.calibration = calibrate(result.module, result.normalization, val_set)
     elif config.calibration == "crossfit":
@@ -222,7 +271,7 @@ def _fit_members(train_set: Sequence[Sample], val_set: Sequence[Sample], config:
                  model_config: ModelConfig, progress: bool, init: LoadedModel | None) -> TrainResult:
     """The network, or an ensemble of `model_config.members` networks (see train); no calibration, no test."""
     if init is None or config.refit_normalization:
-        norm = Normalization.fit([input_channels(s.speeds, model_config.inputs) for s in train_set])
+        norm = Normalization.fit([input_channels(s.speeds, model_config.inputs, s.baseline) for s in train_set])
     else:
         norm = init.normalization
     starts = members_of(init.module) if init is not None else [None]
@@ -332,7 +381,8 @@ def sample_logits(module: Network, norm: Normalization, samples: Sequence[Sample
     """(N, 2) raw logits of the C and NC units for the samples' sequences."""
     if not samples:
         return np.zeros((0, 2), np.float32)
-    return CarefulnessClassifier(LoadedModel(module, norm, "in-training", "", {})).logits([s.speeds for s in samples])
+    return CarefulnessClassifier(LoadedModel(module, norm, "in-training", "", {})).logits(
+        [s.speeds for s in samples], [s.baseline for s in samples])
 
 
 def calibrate(module: Network, norm: Normalization, val_set: Sequence[Sample]) -> dict[str, object]:

@@ -10,7 +10,9 @@ import pytest
 
 from carefulness_ros.cli.main import build_parser
 from carefulness_ros.cli.train_cmd import _configs, _pipeline_config
+from carefulness_ros.core.baseline import BaselineConfig
 from carefulness_ros.core.front_end import from_record
+from carefulness_ros.ml.inputs import needs_baseline
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 # what the card records of a run rather than of the recipe
@@ -29,3 +31,5 @@ def test_the_default_command_resolves_to_the_shipped_models_recipe(name: str, fl
     assert model_config.to_dict() == card["config"]
     assert _pipeline_config(args) == from_record(card["features"])
     assert (args.seed, args.split) == (card["training"]["seed"], card["training"]["split"])
+    assert needs_baseline(model_config.inputs)  # the shipped models read the person's baseline, as trained
+    assert BaselineConfig.from_record(card["baseline"]) == BaselineConfig()

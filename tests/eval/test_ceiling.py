@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carefulness_ros.eval.ceiling import Split, _logistic_accuracy, format_summary, summarize
+from carefulness_ros.eval.ceiling import Split, _logistic_right, format_summary, summarize
 from carefulness_ros.ml.train import Sample
 from tests.conftest import cli
 
@@ -21,18 +21,25 @@ def _samples(subject: str, careful_len: int, hurried_len: int) -> list[Sample]:
 
 def test_the_logistic_regression_reads_duration_on_subjects_it_was_not_fitted_on() -> None:
     train = _samples("a", 30, 12) + _samples("b", 28, 14)
-    assert _logistic_accuracy(train, _samples("c", 26, 15), 1 / 15) == 1.0
+    assert _logistic_right(train, _samples("c", 26, 15), 1 / 15).all()
     # a held-out subject whose careful movements are the short ones is read the other way round
-    assert _logistic_accuracy(train, _samples("d", 12, 30), 1 / 15) == 0.0
+    assert not _logistic_right(train, _samples("d", 12, 30), 1 / 15).any()
 
 
 def test_the_summary_pools_calibration_over_splits_and_names_each_input() -> None:
     logits = np.array([[3.0, -3.0], [-3.0, 3.0], [2.0, -2.0], [-2.0, 2.0]])
     careful = np.array([True, False, True, False])
+    scenarios = np.array(["shelves", "shelves", "advanced_table", "advanced_table"])
     splits = [Split(seed, [f"s{seed}"], ["v"], {"pipeline": 1.0}, {"pipeline": 0.75}, {"pipeline": 4},
-                    {"pipeline": logits}, {"pipeline": careful}) for seed in (0, 1)]
+                    {"pipeline": logits}, {"pipeline": careful}, {}, {"pipeline": scenarios},
+                    {"pipeline": np.array([True, True, True, seed == 0])}) for seed in (0, 1)]
     summary = summarize(splits)
     row = summary["inputs"]["pipeline"]
+    # per scenario, the held-out transports of both splits pooled
+    assert row["per_scenario"] == {
+        "advanced_table": {"transports": 4, "network_accuracy": 1.0, "logistic_accuracy": 0.75},
+        "shelves": {"transports": 4, "network_accuracy": 1.0, "logistic_accuracy": 1.0}}
+    assert "| pipeline V(t) | 100.0 / 75.0 % (4) | 100.0 / 100.0 % (4) |" in format_summary(summary)
     assert row["network_mean"] == 1.0 and row["logistic_mean"] == 0.75 and row["transports"] == [4, 4]
     # right every time, but p_careful only 0.95 and 0.88 (1 - 0.05 and 1 - 0.12 away from the truth): the pooled ECE
     # says so, and the sharper temperature fitted to these transports cures it

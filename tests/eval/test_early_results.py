@@ -27,7 +27,7 @@ class ByLength:
         self.n = n
         self.seen: list[int] = []
 
-    def predict(self, speeds: np.ndarray) -> _Prediction:
+    def predict(self, speeds: np.ndarray, baseline: object = None) -> _Prediction:
         self.seen.append(len(speeds))
         return _Prediction("C" if len(speeds) > self.n else "NC")
 

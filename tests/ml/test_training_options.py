@@ -24,6 +24,7 @@ from carefulness_ros.ml.train import (
     TrainConfig,
     TrainResult,
     collect_samples,
+    collect_split,
     prefix,
     split_samples,
     stretch,
@@ -137,7 +138,7 @@ def test_prefixes_are_labelled_as_the_whole_and_never_empty() -> None:
 class _SaysCarefulWhenLong:
     """A stand-in classifier: C once more than 10 samples have been seen."""
 
-    def predict_batch(self, sequences: list[np.ndarray]) -> list[object]:
+    def predict_batch(self, sequences: list[np.ndarray], baselines: object = None) -> list[object]:
         from carefulness_ros.ml.infer import Prediction
 
         return [Prediction("C" if len(s) > 10 else "NC", 0.5, (0.5, 0.5)) for s in sequences]
@@ -262,3 +263,45 @@ def test_stretch_augmentation_stops_a_longer_path_from_reading_as_careful() -> N
     stretched = train(train_set, val_set, test_set, replace(config, stretch_augment=1.6), progress=False)
     assert nc_share(stretched) > nc_share(plain) + 0.2
     assert stretched.test["accuracy"] > 0.75  # the unstretched held-out transports are still read
+
+
+def _paced_stream(subject: str, pace: float, trials: int, rng: np.random.Generator) -> BagFeatures:
+    """One person's stream: reach, transport (C slow, NC brisk), return, trial after trial; `pace` stretches
+    every movement of the stream in time at the same speeds (a scene whose paths are all longer)."""
+    segments, annotations, t = [], [], 1.0
+    for k in range(trials):
+        label = "C" if k % 2 else "NC"
+        for kind, duration in (("reach", 1.0), ("transport", 2.0 if label == "C" else 1.4), ("return", 1.0)):
+            d = duration * pace * rng.uniform(0.92, 1.08)
+            n = round(d * 15)
+            speeds = (90.0 * np.sin(np.linspace(0.1, np.pi - 0.1, n))).astype(np.float32)
+            start, end = round(t * S), round((t + d) * S)
+            segments.append(Segment(start, end, speeds, 1 / 15, len(segments)))
+            annotations.append(Annotation(start, end, kind, label if kind == "transport" else "", subject, "paced"))
+            t += d + 0.5
+    return BagFeatures(Path(f"{subject}.bag"), 0, np.zeros(0, np.int64), np.zeros(0, np.float32), segments,
+                       [0.0] * len(segments), annotations, ReadReport(Path(f"{subject}.bag")))
+
+
+def test_the_persons_baseline_carries_careful_over_to_longer_paths() -> None:
+    # trained on streams of about one pace, tested on one whose every movement lasts 1.45 times longer at the
+    # same speeds: its brisk transports look like the others' careful ones; only the baseline (the stream's own
+    # reaches and returns) tells them apart
+    rng = np.random.default_rng(7)
+    train_bags = [_paced_stream(f"p{i}", pace, 12, rng) for i, pace in enumerate((0.9, 0.95, 1.0, 1.05, 1.1, 1.0))]
+    slow = _paced_stream("slow", 1.45, 12, rng)
+    config = TrainConfig(seed=0, epochs=40, calibration="none", split="random")
+    accuracy = {}
+    for name, inputs in (("absolute", ("speed", "elapsed", "path")),
+                         ("relative", ("speed_rel", "elapsed_rel", "path_rel"))):
+        model_config = ModelConfig(inputs=inputs)
+        samples, _, (train_set, val_set, _), baseline = collect_split(train_bags, config, model_config)
+        assert (baseline is None) == (name == "absolute")
+        result = train(train_set, val_set, [], config, model_config, progress=False, baseline=baseline)
+        test, _ = collect_samples([slow], others_as_nc=True, baseline=baseline)
+        transports = [s for s in test if s.is_transport]
+        predictions = CarefulnessClassifier(result.loaded()).predict_batch([s.speeds for s in transports],
+                                                                           [s.baseline for s in transports])
+        accuracy[name] = np.mean([p.label == s.label for p, s in zip(predictions, transports, strict=True)])
+    assert accuracy["relative"] >= 0.9
+    assert accuracy["absolute"] <= 0.7

@@ -12,7 +12,7 @@ from tests.conftest import cli
 
 
 @pytest.fixture(scope="session")
-def offline_and_through_ros(random_model: Path,
+def offline_and_through_ros(random_baseline_model: Path,
                             tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], dict[str, Any]]:
     """The JSON results of `evaluate` on a 20 s Shelves session (2 trials: 4 segments, 36 provisional labels)
     offline and through the ROS graph, run once for the tests that compare them (the final labels and the
@@ -24,9 +24,9 @@ def offline_and_through_ros(random_model: Path,
     bag = out / "two_trials"
     write_sessions(scenario_sessions("shelves", 1, seed=11, trials=2), bag, WriteOptions(), progress=False)
     offline, live = out / "offline.json", out / "live.json"
-    r1 = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(offline))
+    r1 = cli("evaluate", str(bag), "--model", str(random_baseline_model), "--json", str(offline))
     assert r1.returncode == 0, r1.stderr
-    r2 = cli("evaluate", str(bag), "--model", str(random_model), "--json", str(live), "--through-ros",
+    r2 = cli("evaluate", str(bag), "--model", str(random_baseline_model), "--json", str(live), "--through-ros",
              "--rate", "0.5")  # half real time, and the camera link holds 10 frames: a loaded machine loses none
     assert r2.returncode == 0, r2.stderr
     # else the comparisons cannot hold

@@ -326,6 +326,38 @@ def test_classifier_node_labels_a_segment_with_the_ending_stamp(random_model: Pa
         assert label.model_hash == node._classifier.short_hash and label.model_name == "untrained"
 
 
+def test_the_classifier_node_labels_with_the_persons_baseline_and_starts_it_over_when_told(
+        random_baseline_model: Path) -> None:
+    from std_msgs.msg import Empty
+
+    from carefulness_ros.ml.infer import CarefulnessClassifier
+
+    with ros(["test", "--ros-args", "-p", f"model:={random_baseline_model}"]) as h:
+        h.add(ClassifierNode(context=h.context))
+        out = h.collect(CarefulnessLabel, "carefulness/labels", qos.LABELS)
+        pub = h.publisher(MotionSegment, "carefulness/segments", qos.STAGE)
+        reset = h.publisher(Empty, "carefulness/reset_baseline", qos.LABELS)
+        speeds = [float(v) for v in np.linspace(10, 80, 30)]
+
+        def send(k: int) -> None:
+            seg = MotionSegment(sample_period=1 / 15, speed=speeds, asymmetry=0.9, sequence=k)
+            seg.start, seg.end = to_time((5 * k + 1) * NS), to_time((5 * k + 3) * NS)
+            seg.header.stamp = seg.end
+            pub.publish(seg)
+            assert h.spin_until(lambda: len(out) == k + 1)
+
+        for k in range(3):
+            send(k)
+        prior = CarefulnessClassifier(random_baseline_model).predict(np.array(speeds, np.float32)).p_careful
+        first, later = out[0].p_careful, out[2].p_careful
+        assert first == pytest.approx(prior, abs=1e-4)  # nothing seen yet: the model's prior
+        assert abs(later - prior) > 1e-3  # the two movements before it moved its baseline
+        reset.publish(Empty())
+        h.spin_until(lambda: False, 0.3)
+        send(3)
+        assert out[3].p_careful == pytest.approx(prior, abs=1e-4)  # started over
+
+
 def test_classifier_node_refuses_to_start_without_a_model(tmp_path: Path) -> None:
     with ros(["test", "--ros-args", "-p", f"model:={tmp_path / 'missing'}"]) as h, \
             pytest.raises(StartupError, match=r"missing\.json is missing"):

@@ -2,7 +2,8 @@
 
     python tests/tools/frontend_digest.py OUT.json NAME=BAG_DIR [NAME=BAG_DIR ...]
 
-runs `carefulness evaluate` offline with the shipped model on every bag set, once per front end in FRONT_ENDS,
+runs `carefulness evaluate` offline with a model (--model; the digests in tests/data were recorded with
+tests/data/digest_model, the shipped model of that time) on every bag set, once per front end in FRONT_ENDS,
 and writes one sha256 per (set, front end) over every segment's bag, bounds, label and p_careful (rounded to
 1e-6) and every provisional label; with --check FILE it compares with a digest written before and exits 1 on
 a difference. tests/test_frontend_digest.py runs it on small sets; the whole G1+G2 and variation sets are
@@ -22,11 +23,11 @@ from pathlib import Path
 FRONT_ENDS = ("default", "paper")
 
 
-def evaluate(bags: Path, front_end: str, workers: int) -> dict:
+def evaluate(bags: Path, front_end: str, workers: int, model: Path) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "eval.json"
         cmd = [sys.executable, "-m", "carefulness_ros.cli", "evaluate", str(bags), "--front-end", front_end,
-               "--json", str(out), "--workers", str(workers)]
+               "--json", str(out), "--workers", str(workers), "--model", str(model)]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr}")
@@ -42,11 +43,11 @@ def records(result: dict) -> list[str]:
     return sorted(lines)
 
 
-def digest(sets: dict[str, Path], workers: int) -> dict[str, dict[str, object]]:
+def digest(sets: dict[str, Path], workers: int, model: Path) -> dict[str, dict[str, object]]:
     out: dict[str, dict[str, object]] = {}
     for name, bags in sets.items():
         for front_end in FRONT_ENDS:
-            lines = records(evaluate(bags, front_end, workers))
+            lines = records(evaluate(bags, front_end, workers, model))
             out[f"{name}/{front_end}"] = {
                 "sha256": hashlib.sha256("\n".join(lines).encode()).hexdigest(),
                 "segments": sum(line.startswith("S ") for line in lines),
@@ -60,9 +61,11 @@ def main() -> int:
     parser.add_argument("sets", nargs="+", metavar="NAME=BAG_DIR", help="bag sets to evaluate")
     parser.add_argument("--check", type=Path, default=None, help="digest to compare with (exit 1 on a difference)")
     parser.add_argument("--workers", type=int, default=2, help="evaluate --workers (default 2)")
+    parser.add_argument("--model", type=Path, default=Path(__file__).resolve().parents[1] / "data" / "digest_model",
+                        help="the model to label with (default: tests/data/digest_model, the digests' own)")
     args = parser.parse_args()
     sets = {name: Path(path) for name, _, path in (s.partition("=") for s in args.sets)}
-    result = digest(sets, args.workers)
+    result = digest(sets, args.workers, args.model)
     args.out.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
     if args.check is not None:
         before = json.loads(args.check.read_text())
