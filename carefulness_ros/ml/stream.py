@@ -44,12 +44,9 @@ class StreamClassifier:
         self.observe(segment)
         return prediction, baseline
 
-    def provisional(self, prefix: Prefix) -> Prediction:
-        """The label of a movement still under way, from its samples so far."""
-        return self.classifier.predict(prefix.speeds, self.baseline_at(prefix.start_ns))
-
     def on_prefix(self, prefix: Prefix) -> list[EarlyLabel]:
-        """The provisional label of a prefix (after the cancellation of a series a lost notice left open)."""
+        """The provisional label of a movement still under way, from its samples so far and the baseline at its
+        start (after the cancellation of a series a lost notice left open)."""
         self._open_start_ns = prefix.start_ns
         return self._early.on_prefix(prefix)
 
@@ -78,9 +75,6 @@ class StreamClassifier:
         if self._stage is None:
             return {}
         return {"baseline_movements": self._stage.window_size, "baseline_resets": self._stage.resets}
-
-    def predict(self, speeds: np.ndarray, baseline: Baseline | None = None) -> Prediction:
-        return self.classifier.predict(speeds, baseline)
 
 
 def early_labels(events: list[EarlyEvent | FinalSegment], classifier: CarefulnessClassifier) -> list[EarlyLabel]:

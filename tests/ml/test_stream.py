@@ -42,10 +42,10 @@ def test_the_baseline_moves_the_labels_and_follows_the_earlier_movements(random_
     # a provisional label of the next movement reads the baseline of all of them, as its final will
     prefix = Prefix(len(segments) * 5 * S, len(segments) * 5 * S + S, segments[0].speeds[:15])
     expected = classifier.predict(prefix.speeds, stream.baseline_at(prefix.start_ns)).p_careful
-    assert stream.provisional(prefix).p_careful == pytest.approx(expected)
+    assert stream.on_prefix(prefix)[-1].p_careful == pytest.approx(expected)
     assert stream.counters()["baseline_movements"] == 3  # the card's window
     stream.reset()
-    assert stream.provisional(prefix).p_careful == pytest.approx(classifier.predict(prefix.speeds).p_careful)
+    assert stream.on_prefix(prefix)[-1].p_careful == pytest.approx(classifier.predict(prefix.speeds).p_careful)
 
 
 def test_a_model_without_baseline_is_the_plain_classifier(random_model: Path) -> None:
