@@ -278,9 +278,9 @@ def run(args: argparse.Namespace) -> int:
     init = _init_model(args)
     train_config, model_config = _configs(args, args.split, init)  # bad network options fail before any work
     bags, features = _features(args, "train")
-    _collect(args, features)  # says what matched; refuses data without a matched transport
+    collected = _collect(args, features)  # says what matched; refuses data without a matched transport
     try:
-        _, stats, splits, baseline = collect_split(features, train_config, model_config, init)
+        _, stats, splits, baseline = collect_split(features, train_config, model_config, init, collected)
     except ValueError as err:
         raise UserError(str(err)) from err
     train_set, val_set, test_set = splits

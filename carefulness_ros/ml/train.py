@@ -116,13 +116,15 @@ def training_baseline(train_set: Sequence[Sample], model_config: ModelConfig,
 
 
 def collect_split(features: Sequence[BagFeatures], config: TrainConfig, model_config: ModelConfig,
-                  init: LoadedModel | None = None
+                  init: LoadedModel | None = None,
+                  collected: tuple[list[Sample], MatchStats] | None = None
                   ) -> tuple[list[Sample], MatchStats, tuple[list[Sample], list[Sample], list[Sample]],
                              BaselineModel | None]:
-    """Samples, match counts, the split and the baseline of a training run. For a model reading the person's
-    baseline, the prior is the training split's (a fine-tuned model keeps its own unless refit_normalization)
-    and every sample carries its stream's baseline."""
-    samples, stats = collect_samples(features, others_as_nc=config.others_as_nc)
+    """Samples, match counts, the split and the baseline of a training run (`collected`: the features' samples
+    without baselines, when the caller has them already). For a model reading the person's baseline, the prior
+    is the training split's (a fine-tuned model keeps its own unless refit_normalization) and every sample
+    carries its stream's baseline."""
+    samples, stats = collected or collect_samples(features, others_as_nc=config.others_as_nc)
     splits = split_samples(samples, config)
     if init is not None and init.baseline is not None and not config.refit_normalization:
         baseline: BaselineModel | None = init.baseline
